@@ -59,7 +59,8 @@ def _sb3_agent(env_id: str, algo: str) -> Callable[[gym.Env], Any]:
         import stable_baselines3
 
         cls = getattr(stable_baselines3, algo.upper(), None) or getattr(sb3_contrib, algo.upper())
-        return cls.load(_model_path(env_id, algo), device="cpu")
+        # The env is given because SB3 rebuilds a HerReplayBuffer (goal variants) from it.
+        return cls.load(_model_path(env_id, algo), env=env, device="cpu")
 
     return load
 
@@ -69,10 +70,16 @@ def _model_path(env_id: str, algo: str) -> Path:
 
 
 def shipped_agents(env_id: str) -> dict[str, Callable[[gym.Env], Any]]:
-    """SB3 agents trained on ``env_id`` and shipped in ``benchmarks/models/`` (name: loader)."""
+    """SB3 agents trained on ``env_id`` and shipped in ``benchmarks/models/`` (name: loader).
+
+    Agents of a goal variant (:data:`TASK_OF`) trained with HER (hyperparams/*.yml) and are
+    named so.
+    """
     folder = MODELS / env_id.replace("/", "__")
+    her = " + HER" if env_id in TASK_OF else ""
     return {
-        f"SB3 {p.stem.upper()}": _sb3_agent(env_id, p.stem) for p in sorted(folder.glob("*.zip"))
+        f"SB3 {p.stem.upper()}{her}": _sb3_agent(env_id, p.stem)
+        for p in sorted(folder.glob("*.zip"))
     }
 
 
@@ -104,11 +111,20 @@ def _classical() -> dict[str, dict[str, Callable[[gym.Env], Any]]]:
     }
 
 
-#: env id -> policy name -> factory(env) -> an object with SB3's ``predict``.
+#: goal-conditioned variant (vsenvs/goal.py) -> its task. A variant has its task's dynamics,
+#: seeds, success and info, so its agents (SAC + HER) run on the task's nominal environment,
+#: conditions and error key; only the observation (a goal Dict) differs.
+TASK_OF = {
+    "vsenvs/PBVSArmGoal-v0": "vsenvs/PBVSArm-v0",
+    "vsenvs/IBVS3DGoal-v0": "vsenvs/IBVS3D-v0",
+}
+
+#: env id -> policy name -> factory(env) -> an object with SB3's ``predict``. Goal variants
+#: appear only when agents are shipped for them.
 POLICIES: dict[str, dict[str, Callable[[gym.Env], Any]]] = {
     env_id: {**laws, "zero action": ZeroAction, **shipped_agents(env_id)}
     for env_id, laws in _classical().items()
-}
+} | {goal: agents for goal in TASK_OF if (agents := shipped_agents(goal))}
 
 #: env id -> kwargs of its nominal environment in this comparison (every condition starts there).
 #: IBVS3D runs on the paper's ideal Cartesian device, where the agents were trained; the iiwa
@@ -147,7 +163,8 @@ PROTOCOLS = {
     "quick": {
         "nominal": (0, 1),
         "condition": (0,),
-        "envs": ("vsenvs/PBVSArm-v0", "vsenvs/CableRobot-v0", "vsenvs/IBVS3D-v0"),
+        "envs": ("vsenvs/PBVSArm-v0", "vsenvs/CableRobot-v0", "vsenvs/IBVS3D-v0")
+        + tuple(goal for goal in POLICIES if goal in TASK_OF),
     },
     "default": {"nominal": tuple(range(5)), "condition": (0, 1), "envs": tuple(POLICIES)},
     "full": {"nominal": tuple(range(20)), "condition": tuple(range(10)), "envs": tuple(POLICIES)},
@@ -158,10 +175,11 @@ def make_jobs(protocol: dict[str, Any]) -> list[Job]:
     """One job per environment x policy x condition, on the protocol's seeds."""
     jobs = []
     for env_id in protocol["envs"]:
+        task = TASK_OF.get(env_id, env_id)
         for policy in POLICIES[env_id]:
-            key, nominal = ERROR_KEYS.get(env_id), NOMINAL.get(env_id, {})
+            key, nominal = ERROR_KEYS.get(task), NOMINAL.get(task, {})
             jobs.append(Job(env_id, policy, protocol["nominal"], env_kwargs=nominal, error_key=key))
-            for name, (kwargs, wrappers) in CONDITIONS.get(env_id, {}).items():
+            for name, (kwargs, wrappers) in CONDITIONS.get(task, {}).items():
                 seeds, kwargs = protocol["condition"], {**nominal, **kwargs}
                 jobs.append(Job(env_id, policy, seeds, name, kwargs, wrappers, key))
     return jobs
@@ -208,7 +226,8 @@ def _groups(results: list[EpisodeResult]) -> dict[tuple[str, str, str], list[Epi
 
 
 def plot(results: list[EpisodeResult], out: Path) -> list[Path]:
-    """Per environment: success-vs-time curves and one episode's error trace per policy."""
+    """Per task: success-vs-time curves and one episode's error trace per policy (the agents
+    of a goal variant on their task's plot)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -216,9 +235,10 @@ def plot(results: list[EpisodeResult], out: Path) -> list[Path]:
 
     paths = []
     nominal = [r for r in results if r.condition == "nominal"]
-    for env_id in dict.fromkeys(r.env_id for r in nominal):
+    for env_id in dict.fromkeys(TASK_OF.get(r.env_id, r.env_id) for r in nominal):
         fig, (ax_s, ax_e) = plt.subplots(1, 2, figsize=(11, 4))
-        for (_, policy, _), group in _groups([r for r in nominal if r.env_id == env_id]).items():
+        runs = [r for r in nominal if TASK_OF.get(r.env_id, r.env_id) == env_id]
+        for (_, policy, _), group in _groups(runs).items():
             times = sorted(r.time_to_tolerance for r in group if r.time_to_tolerance is not None)
             period = group[0].control_period
             horizon = max(len(r.trace) for r in group) * period

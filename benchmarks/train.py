@@ -43,9 +43,14 @@ HYPERPARAMS = Path(__file__).parent / "hyperparams"
 MODELS = Path(__file__).parent / "models"
 ALGOS = ("ppo", "sac", "tqc")
 #: Evaluation conditions per ID: the registered defaults with the fast (analytic) sensors; the
-#: 3-D IBVS task on the ideal Cartesian device of paper 002's simulations.
+#: 3-D IBVS task on the ideal Cartesian device of paper 002's simulations. PBVS tracking is
+#: evaluated without the displacement on success (random displacements remain), so that
+#: ``is_success`` at an episode's end means "on target after the last displacement" rather
+#: than "the board moved at the last step".
 EVAL_KWARGS: dict[str, dict[str, Any]] = {
     "vsenvs/PBVSArm-v0": {"sensor": "keypoints"},
+    "vsenvs/PBVSArmTracking-v0": {"sensor": "keypoints", "displace_on_success": False},
+    "vsenvs/IBVS3DTracking-v0": {"robot": "ideal", "sensor": "points"},
     "vsenvs/PBVSArmGoal-v0": {"sensor": "keypoints"},
     "vsenvs/CableRobot-v0": {"sensor": "position"},
     "vsenvs/IBVS3D-v0": {"robot": "ideal", "sensor": "points"},
@@ -74,6 +79,29 @@ class FailurePenalty(gym.Wrapper):
         observation, reward, terminated, truncated, info = self.env.step(action)
         if terminated and not info["is_success"]:
             reward -= self.penalty
+        return observation, reward, terminated, truncated, info
+
+
+class SuccessBonus(gym.Wrapper):
+    """Training only: add ``bonus`` to the reward of a step that ends within tolerance.
+
+    Near the goal a negative-error reward barely separates "just outside the tolerance" from
+    "inside" (on the 3-D IBVS task, 2.2 mm against 1.9 mm per step, against centimetres at the
+    start), so an agent may settle just outside it; the bonus (same units as the reward) makes
+    the tolerance itself worth reaching. In the tracking variants, which do not end on success,
+    it pays every step on target.
+    """
+
+    def __init__(self, env: gym.Env, bonus: float = 1.0) -> None:
+        if not (np.isfinite(bonus) and bonus >= 0):
+            raise ValueError(f"bonus must be finite and >= 0, got {bonus!r}")
+        super().__init__(env)
+        self.bonus = float(bonus)
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        if info["is_success"]:
+            reward += self.bonus
         return observation, reward, terminated, truncated, info
 
 
@@ -301,11 +329,12 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _reproducible(argv: list[str]) -> list[str]:
-    """``argv`` without ``--log-folder DIR``: where logs went does not change the agent."""
+    """``argv`` without ``--log-folder DIR`` and ``--out DIR``: where logs and the model went
+    does not change the agent."""
     out, args = [], iter(argv)
     for arg in args:
-        if arg == "--log-folder":
+        if arg in ("--log-folder", "--out"):
             next(args, None)
-        elif not arg.startswith("--log-folder="):
+        elif not arg.startswith(("--log-folder=", "--out=")):
             out.append(arg)
     return out

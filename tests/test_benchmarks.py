@@ -27,6 +27,21 @@ def test_every_registered_policy_table_entry_names_a_registered_env():
     assert set(compare.POLICIES) <= set(vsenvs.ENV_IDS)
     for env_id in compare.CONDITIONS:
         assert env_id in compare.POLICIES
+    for goal, task in compare.TASK_OF.items():
+        assert goal in vsenvs.ENV_IDS and task in compare.POLICIES
+
+
+def test_goal_variant_agents_run_under_their_task_conditions():
+    goals = [goal for goal in compare.POLICIES if goal in compare.TASK_OF]
+    assert goals, "no goal-variant agent shipped"
+    jobs = compare.make_jobs(compare.PROTOCOLS["quick"])
+    for goal in goals:
+        task = compare.TASK_OF[goal]
+        conditions = {j.condition: j for j in jobs if j.env_id == goal}
+        assert set(conditions) == {"nominal", *compare.CONDITIONS[task]}
+        assert conditions["nominal"].env_kwargs == compare.NOMINAL.get(task, {})
+        assert conditions["nominal"].error_key == compare.ERROR_KEYS.get(task)
+        assert all(name.endswith("+ HER") for name in compare.POLICIES[goal])
 
 
 def test_latency_wrapper_applies_each_action_one_step_late():

@@ -128,6 +128,33 @@ def test_failure_penalty_charges_failures_only():
         train.FailurePenalty(gym.make("vsenvs/CableRobot-v0"), penalty=-1.0)
 
 
+class _Scripted(gym.Env):
+    """Reward -1 per step; ``is_success`` from a script (to test the reward wrappers)."""
+
+    observation_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def __init__(self, successes: list[bool]) -> None:
+        self.successes = iter(successes)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return np.zeros(1, np.float32), {}
+
+    def step(self, action):
+        success = next(self.successes)
+        return np.zeros(1, np.float32), -1.0, False, False, {"is_success": success}
+
+
+def test_success_bonus_pays_steps_within_tolerance_only():
+    env = train.SuccessBonus(_Scripted([False, True, False]), bonus=2.5)
+    env.reset(seed=0)
+    rewards = [env.step(np.zeros(1, np.float32))[1] for _ in range(3)]
+    assert rewards == [-1.0, 1.5, -1.0]
+    with pytest.raises(ValueError, match="bonus"):
+        train.SuccessBonus(_Scripted([]), bonus=float("nan"))
+
+
 @pytest.mark.parametrize(("env_id", "algo"), SHIPPED)
 def test_shipped_agent_loads_with_the_pinned_sb3_and_reproduces_its_record(env_id, algo):
     folder = train.model_dir(env_id)

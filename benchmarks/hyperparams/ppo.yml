@@ -1,7 +1,8 @@
 # PPO for the vsenvs IDs (rl-baselines3-zoo format; `python -m benchmarks train --algo ppo`).
 # env_kwargs are the training conditions: the fast sensors, a shorter time limit and, through
 # FailurePenalty, a cost on ending an episode by failure (leaving the region, losing the target,
-# a joint limit) so that crashing out never beats servoing. No VecNormalize of observations:
+# a joint limit) so that crashing out never beats servoing; on the 3-D IBVS tasks, SuccessBonus,
+# so that the 2 mm tolerance itself is worth reaching. No VecNormalize of observations:
 # the Scaled*Policy classes (benchmarks/train.py) scale them inside the policy, so the shipped
 # zip is the whole policy. Evaluation uses the registered defaults (train.py's EVAL_KWARGS).
 
@@ -28,8 +29,8 @@ vsenvs/CableRobot-v0:
   clip_range: 0.2
   policy_kwargs: "dict(observation_scale=10.0, log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
 
-vsenvs/IBVS3D-v0:
-  n_timesteps: !!float 4e5
+vsenvs/IBVS3D-v0: &ibvs3d
+  n_timesteps: !!float 1e6
   policy: 'benchmarks.train.ScaledPPOPolicy'
   env_kwargs:
     robot: 'ideal'
@@ -38,6 +39,8 @@ vsenvs/IBVS3D-v0:
   env_wrapper:
     - benchmarks.train.FailurePenalty:
         penalty: 5.0
+    - benchmarks.train.SuccessBonus:
+        bonus: 1.0
   monitor_kwargs: "dict(info_keywords=('is_success',))"
   normalize: "dict(norm_obs=False, norm_reward=True)"
   n_envs: 4
@@ -51,7 +54,7 @@ vsenvs/IBVS3D-v0:
   clip_range: 0.2
   policy_kwargs: "dict(observation_scale=10.0, log_std_init=-1.0, net_arch=dict(pi=[128, 128], vf=[128, 128]))"
 
-vsenvs/PBVSArm-v0:
+vsenvs/PBVSArm-v0: &pbvs
   n_timesteps: !!float 1.5e5
   policy: 'benchmarks.train.ScaledPPOPolicy'
   env_kwargs:
@@ -72,3 +75,19 @@ vsenvs/PBVSArm-v0:
   ent_coef: 0.0
   clip_range: 0.2
   policy_kwargs: "dict(observation_scale=10.0, log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+
+# The tracking variants: the regulation entries, with the moving target of each paper's
+# tracking experiment (PBVS: a new board displacement whenever the tolerance is met).
+vsenvs/PBVSArmTracking-v0:
+  <<: *pbvs
+  n_timesteps: !!float 3e5
+  env_kwargs:
+    sensor: 'keypoints'
+    max_episode_steps: 400
+
+vsenvs/IBVS3DTracking-v0:
+  <<: *ibvs3d
+  n_timesteps: !!float 4e5
+  env_kwargs:
+    robot: 'ideal'
+    sensor: 'points'

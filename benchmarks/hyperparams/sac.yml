@@ -2,10 +2,13 @@
 # The goal variants (vsenvs/*Goal-v0, vsenvs/goal.py) train with HER: their reward is
 # compute_reward of the goals, so they take no FailurePenalty; the 3-D IBVS goal variant trains
 # without the visibility check instead (nothing ends its episodes early but success).
-# Training conditions as in ppo.yml; evaluation uses the registered defaults.
+# Training conditions as in ppo.yml; evaluation uses the registered defaults. The cable and
+# PBVS entries explore with gSDE from a small initial std (as PPO's log_std_init), normalise
+# the reward and pay SuccessBonus: with the default exploration and the raw reward, 40k steps
+# of SAC hovered 4 cm from the cable target (leaving the region near it costs the penalty).
 
 vsenvs/CableRobot-v0:
-  n_timesteps: !!float 4e4
+  n_timesteps: !!float 1.5e5
   policy: 'benchmarks.train.ScaledSACPolicy'
   env_kwargs:
     sensor: 'position'
@@ -14,8 +17,11 @@ vsenvs/CableRobot-v0:
   env_wrapper:
     - benchmarks.train.FailurePenalty:
         penalty: 30.0
+    - benchmarks.train.SuccessBonus:
+        bonus: 5.0
   monitor_kwargs: "dict(info_keywords=('is_success',))"
-  buffer_size: 100000
+  normalize: "dict(norm_obs=False, norm_reward=True)"
+  buffer_size: 150000
   learning_starts: 1000
   batch_size: 256
   gamma: 0.98
@@ -24,7 +30,8 @@ vsenvs/CableRobot-v0:
   ent_coef: 'auto'
   train_freq: 1
   gradient_steps: 1
-  policy_kwargs: "dict(observation_scale=10.0, net_arch=[64, 64])"
+  use_sde: True
+  policy_kwargs: "dict(observation_scale=10.0, log_std_init=-3, net_arch=[64, 64])"
 
 vsenvs/IBVS3D-v0:
   n_timesteps: !!float 5e4
@@ -71,7 +78,7 @@ vsenvs/IBVS3DGoal-v0:
   policy_kwargs: "dict(observation_scale=10.0, net_arch=[128, 128])"
 
 vsenvs/PBVSArm-v0:
-  n_timesteps: !!float 5e4
+  n_timesteps: !!float 1.5e5
   policy: 'benchmarks.train.ScaledSACPolicy'
   env_kwargs:
     sensor: 'keypoints'
@@ -79,8 +86,11 @@ vsenvs/PBVSArm-v0:
   env_wrapper:
     - benchmarks.train.FailurePenalty:
         penalty: 50.0
+    - benchmarks.train.SuccessBonus:
+        bonus: 5.0
   monitor_kwargs: "dict(info_keywords=('is_success',))"
-  buffer_size: 100000
+  normalize: "dict(norm_obs=False, norm_reward=True)"
+  buffer_size: 150000
   learning_starts: 1000
   batch_size: 256
   gamma: 0.98
@@ -89,7 +99,8 @@ vsenvs/PBVSArm-v0:
   ent_coef: 'auto'
   train_freq: 1
   gradient_steps: 1
-  policy_kwargs: "dict(observation_scale=10.0, net_arch=[64, 64])"
+  use_sde: True
+  policy_kwargs: "dict(observation_scale=10.0, log_std_init=-3, net_arch=[64, 64])"
 
 vsenvs/PBVSArmGoal-v0:
   n_timesteps: !!float 5e4
