@@ -1,9 +1,11 @@
-"""``python -m benchmarks train --env ID --algo {sac,tqc,ppo} [--steps N] [--seed S] [--out DIR]``
+"""``python -m benchmarks train --env ID --algo {sac,tqc,ppo} [--steps N] [--seed S] [--out DIR]
+[--keep {final,best}]``
 
 Trains one SB3 agent with rl-baselines3-zoo (``python -m rl_zoo3.train``: the hyperparameter
 file ``benchmarks/hyperparams/<algo>.yml``, ``--gym-packages vsenvs``, its EvalCallback with
 success rate, HER and sb3-contrib's TQC, a progress bar), then ships it: into
-``DIR/<ID with "/" replaced by "__">/`` go ``<algo>.zip`` (the final model, MLP policy),
+``DIR/<ID with "/" replaced by "__">/`` go ``<algo>.zip`` (the final model, or with
+``--keep best`` the EvalCallback's best by mean eval reward, as rl-zoo3 keeps it; MLP policy),
 ``<algo>.json`` (training env kwargs and wrappers, hyperparameters, seed, steps, wall time,
 the learning curve as ``(timesteps, eval success rate, eval mean reward)`` and the final
 deterministic success rate on a fixed seed list) and ``<algo>.png`` (the learning curve).
@@ -274,7 +276,8 @@ def main(argv: list[str]) -> int:
         hyperparams = dict(yaml.unsafe_load((config / "config.yml").read_text()))
         folder = model_dir(args.env, args.out)
         folder.mkdir(parents=True, exist_ok=True)
-        (folder / f"{args.algo}.zip").write_bytes((run / f"{config.name}.zip").read_bytes())
+        kept = run / ("best_model.zip" if args.keep == "best" else f"{config.name}.zip")
+        (folder / f"{args.algo}.zip").write_bytes(kept.read_bytes())
         curve = learning_curve(run)
     model = load_agent(args.env, args.algo, args.out)
     seeds = list(range(FINAL_SEED, FINAL_SEED + args.final_episodes))
@@ -289,6 +292,7 @@ def main(argv: list[str]) -> int:
         "hyperparameters": hyperparams,
         "seed": args.seed,
         "training_steps": steps,
+        "kept": _kept(args.keep, curve),
         "wall_time_s": round(wall_time, 1),
         "learning_curve": curve,
         "final": final,
@@ -307,6 +311,14 @@ def main(argv: list[str]) -> int:
     return 0
 
 
+def _kept(keep: str, curve: list[tuple[int, float, float]]) -> dict[str, Any]:
+    """Which model the zip holds: the final one, or the best evaluation's (its timesteps)."""
+    if keep == "final":
+        return {"model": "final"}
+    best = max(curve, key=lambda point: point[2])  # EvalCallback keeps the first maximum
+    return {"model": "best", "timesteps": best[0], "eval_mean_reward": best[2]}
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m benchmarks train", description=__doc__)
     parser.add_argument("--env", required=True, help=f"one of {sorted(EVAL_KWARGS)}")
@@ -321,6 +333,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--hyperparams", nargs="+", metavar="KEY:VALUE", help="overrides, as rl_zoo3's"
+    )
+    parser.add_argument(
+        "--keep",
+        choices=("final", "best"),
+        default="final",
+        help="ship the final model or the best evaluation's (default: final)",
     )
     parser.add_argument(
         "--log-folder", type=Path, help="keep rl_zoo3's logs here (default: a temporary folder)"

@@ -29,6 +29,8 @@ PPO_SMOKE = ["n_envs:1", "n_steps:128", "batch_size:64"]
 #: (HER samples goals from finished episodes, 100 steps in training).
 SMOKE = [
     ("vsenvs/CableRobot-v0", "ppo", 256, PPO_SMOKE),
+    ("vsenvs/PBVSArmTracking-v0", "ppo", 256, PPO_SMOKE),
+    ("vsenvs/IBVS3DTracking-v0", "ppo", 256, PPO_SMOKE),
     ("vsenvs/IBVS3D-v0", "ppo", 256, PPO_SMOKE),
     ("vsenvs/PBVSArm-v0", "ppo", 256, PPO_SMOKE),
     ("vsenvs/IBVS3DGoal-v0", "sac", 300, ["learning_starts:200", "batch_size:32"]),
@@ -42,10 +44,14 @@ def test_short_training_run_saves_a_model_that_reloads_and_acts(
 ):
     argv = ["--env", env_id, "--algo", algo, "--steps", str(steps), "--out", str(tmp_path)]
     argv += ["--evals", "1", "--eval-episodes", "1", "--final-episodes", "1"]
-    assert train.main([*argv, "--hyperparams", *overrides]) == 0
+    keep = "best" if algo == "ppo" else "final"  # both ways of choosing the shipped model
+    assert train.main([*argv, "--keep", keep, "--hyperparams", *overrides]) == 0
     folder = tmp_path / env_id.replace("/", "__")
     record = json.loads((folder / f"{algo}.json").read_text())
     assert record["algo"] == algo and record["env_id"] == env_id
+    assert record["kept"]["model"] == keep
+    # The recorded command reproduces the agent: without where its logs and model went.
+    assert "--out" not in record["command"] and f"--keep {keep}" in record["command"]
     assert record["training_steps"] == steps and record["final"]["episodes"] == 1
     assert record["learning_curve"] and len(record["learning_curve"][0]) == 3
     assert (folder / f"{algo}.png").stat().st_size > 0

@@ -49,7 +49,7 @@ vsenvs/IBVS3D-v0: &ibvs3d
   n_epochs: 10
   gamma: 0.98
   gae_lambda: 0.95
-  learning_rate: !!float 3e-4
+  learning_rate: lin_3e-4  # decays to 0: at a constant rate the eval success swung 0-90 %
   ent_coef: 0.0
   clip_range: 0.2
   policy_kwargs: "dict(observation_scale=10.0, log_std_init=-1.0, net_arch=dict(pi=[128, 128], vf=[128, 128]))"
