@@ -175,9 +175,10 @@ def test_shipped_agent_loads_with_the_pinned_sb3_and_reproduces_its_record(env_i
     assert replay["successes"] == final["successes"][:2]
 
 
-def test_every_regulation_env_ships_a_ppo_agent():
-    assert {env for env, algo in SHIPPED if algo == "ppo"} >= {
+def test_every_task_ships_a_ppo_and_the_regulation_tasks_a_sac_agent():
+    tasks = {env for env in vsenvs.ENV_IDS if not env.endswith("Goal-v0")}
+    assert {env for env, algo in SHIPPED if algo == "ppo"} == tasks
+    assert {env for env, algo in SHIPPED if algo == "sac"} >= {
         "vsenvs/CableRobot-v0",
-        "vsenvs/IBVS3D-v0",
         "vsenvs/PBVSArm-v0",
     }
