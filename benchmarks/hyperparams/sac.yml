@@ -56,7 +56,7 @@ vsenvs/IBVS3D-v0:
   policy_kwargs: "dict(observation_scale=10.0, net_arch=[128, 128])"
 
 vsenvs/IBVS3DGoal-v0:
-  n_timesteps: !!float 4e4
+  n_timesteps: !!float 1e5
   policy: 'benchmarks.train.ScaledSACPolicy'
   env_kwargs:
     robot: 'ideal'
@@ -64,6 +64,7 @@ vsenvs/IBVS3DGoal-v0:
     check_visibility: False
     max_episode_steps: 100
   monitor_kwargs: "dict(info_keywords=('is_success',))"
+  normalize: "dict(norm_obs=False, norm_reward=True)"
   replay_buffer_class: HerReplayBuffer
   replay_buffer_kwargs: "dict(goal_selection_strategy='future', n_sampled_goal=4)"
   buffer_size: 100000
@@ -75,7 +76,8 @@ vsenvs/IBVS3DGoal-v0:
   ent_coef: 'auto'
   train_freq: 1
   gradient_steps: 1
-  policy_kwargs: "dict(observation_scale=10.0, net_arch=[128, 128])"
+  use_sde: True
+  policy_kwargs: "dict(observation_scale=10.0, log_std_init=-3, net_arch=[128, 128])"
 
 vsenvs/PBVSArm-v0:
   n_timesteps: !!float 1.5e5
