@@ -127,9 +127,9 @@ POLICIES: dict[str, dict[str, Callable[[gym.Env], Any]]] = {
 } | {goal: agents for goal in TASK_OF if (agents := shipped_agents(goal))}
 
 #: env id -> kwargs of its nominal environment in this comparison (every condition starts there).
-#: IBVS3D runs on the paper's ideal Cartesian device, where the agents were trained; the iiwa
-#: is one of its conditions.
-NOMINAL = {"vsenvs/IBVS3D-v0": {"robot": "ideal"}}
+#: The 3-D IBVS tasks run on the paper's ideal Cartesian device, where the agents were trained;
+#: the iiwa is one of their conditions.
+NOMINAL = {"vsenvs/IBVS3D-v0": {"robot": "ideal"}, "vsenvs/IBVS3DTracking-v0": {"robot": "ideal"}}
 
 #: env id -> condition -> (env kwargs, wrappers), beyond the nominal environment.
 CONDITIONS: dict[str, dict[str, tuple[dict[str, Any], tuple[str, ...]]]] = {
@@ -148,6 +148,7 @@ CONDITIONS: dict[str, dict[str, tuple[dict[str, Any], tuple[str, ...]]]] = {
         "noise x3": ({"depth_noise": 0.03}, ()),
         "latency 1 step": ({}, (LATENCY,)),
     },
+    "vsenvs/IBVS3DTracking-v0": {"robot iiwa7": ({"robot": "iiwa7"}, ())},
 }
 
 #: env id -> the scalar info key reported as "error" (m); other envs: the norm of error_true.
