@@ -56,7 +56,7 @@ vsenvs/IBVS3D-v0:
   policy_kwargs: "dict(observation_scale=10.0, net_arch=[128, 128])"
 
 vsenvs/IBVS3DGoal-v0:
-  n_timesteps: !!float 1e5
+  n_timesteps: !!float 1.5e5
   policy: 'benchmarks.train.ScaledSACPolicy'
   env_kwargs:
     robot: 'ideal'
