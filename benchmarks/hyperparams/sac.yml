@@ -2,10 +2,11 @@
 # The goal variants (vsenvs/*Goal-v0, vsenvs/goal.py) train with HER: their reward is
 # compute_reward of the goals, so they take no FailurePenalty; the 3-D IBVS goal variant trains
 # without the visibility check instead (nothing ends its episodes early but success).
-# Training conditions as in ppo.yml; evaluation uses the registered defaults. The cable and
-# PBVS entries explore with gSDE from a small initial std (as PPO's log_std_init), normalise
-# the reward and pay SuccessBonus: with the default exploration and the raw reward, 40k steps
-# of SAC hovered 4 cm from the cable target (leaving the region near it costs the penalty).
+# Training conditions as in ppo.yml; evaluation uses the registered defaults. The cable, PBVS
+# and IBVS goal entries explore with gSDE from a small initial std (as PPO's log_std_init) and
+# normalise the reward; the first two also pay SuccessBonus (HER's reward must stay
+# compute_reward). With the default exploration and the raw reward, 40k steps of SAC hovered
+# 4 cm from the cable target (leaving the region near it costs the penalty).
 
 vsenvs/CableRobot-v0:
   n_timesteps: !!float 1.5e5
