@@ -8,6 +8,7 @@ flange body twist ``v = (v_f, omega_f)`` in the current flange frame (m/s, rad/s
 
 from __future__ import annotations
 
+import functools
 import logging
 from typing import Any
 
@@ -16,7 +17,13 @@ import qpsolvers
 
 from controllers.geometry import adjoint, exp_so3, pose
 from controllers.min_norm_point import min_norm_point, min_norm_point_qp
-from controllers.pbvs_polytope import Bounds, certify_nonsingularity, omega, pbvs_factors
+from controllers.pbvs_polytope import (
+    Bounds,
+    Certificate,
+    certify_nonsingularity,
+    omega,
+    pbvs_factors,
+)
 from controllers.policy import Policy, env_attribute
 from controllers.validate import choice, integer, real, vector
 
@@ -81,17 +88,25 @@ class PBVSMFPT(Policy):
         _check_bounds("xyz_bounds", xyz_bounds)
         solver = choice("solver", solver, ["exact", *qpsolvers.available_solvers])
         self.factors = pbvs_factors(rpy_bounds, xyz_bounds)
-        self.certificate = certify_nonsingularity(rpy_bounds, xyz_bounds)
-        if self.certificate.v0_lower <= 0.0:
+        self.rpy_bounds, self.xyz_bounds = rpy_bounds, xyz_bounds
+        v0 = certify_nonsingularity(rpy_bounds)  # mu0's search waits for guaranteed_rate
+        if v0.v0_lower <= 0.0:
             raise ValueError(
                 f"rpy_bounds {np.asarray(rpy_bounds).tolist()}: the test could not certify "
-                f"v0 > 0 (certified v0 >= {self.certificate.v0_lower}, smallest sampled "
-                f"v0 = {self.certificate.v0_upper:.3g}; Proposition 4 needs v0 > 0): the "
+                f"v0 > 0 (certified v0 >= {v0.v0_lower}, smallest sampled "
+                f"v0 = {v0.v0_upper:.3g}; Proposition 4 needs v0 > 0): the "
                 "polytope may be singular, narrow the angle bounds"
             )
-        self.v0 = self.certificate.v0_lower
+        self.v0 = v0.v0_lower
         self.eta = eta
         self.solver = solver
+
+    @functools.cached_property
+    def certificate(self) -> Certificate:
+        """The certified ``(v0, mu0)`` bounds of the polytope (docs/paper000.md §1.6), computed
+        on first use: the ``mu0`` search takes up to 30 s, which a controller that only acts
+        should not pay."""
+        return certify_nonsingularity(self.rpy_bounds, self.xyz_bounds)
 
     @property
     def guaranteed_rate(self) -> float | None:

@@ -49,6 +49,12 @@ _ZERO_DISTANCE = 1e-12  # a distance below this is the origin inside the hull (r
 _SEED = 20250  # fixed sampling seed: nonsingularity() is a pure function of the bounds
 _V0_TOLERANCE, _V0_CELLS = 0.02, 20_000  # certify v0 to 2 %, or stop after this many cells
 _ROUNDING = 1e-12  # subtracted from every certified bound (rounding of the dot products)
+_MU0_TOLERANCE, _MU0_CELLS = 0.10, 6500  # certify mu0 to 10 %, or stop after this many cells
+_FIT_FRACTION = 0.8  # sample points for the separating map: centre +- 0.8 half-width per axis
+_TAU_RANGE, _TAU_STEPS, _TAU_ROWS = (1e-4, 1e3), 8, 16  # S-lemma multiplier search (log scale)
+_EIG_MARGIN = 1e-9  # relative margin for the rounding of the 6x6 eigenvalues
+_CORNERS = np.array(list(itertools.product((False, True), repeat=5)))  # (32, 5) box corners
+_PHI = (np.sqrt(5.0) - 1.0) / 2.0  # golden section
 
 
 class PolytopeFactors(NamedTuple):
@@ -181,20 +187,20 @@ def certify_nonsingularity(rpy_bounds: Bounds, xyz_bounds: Bounds | None = None)
     dist(0, conv{R_k^T q_m : k, m})``: ``z`` is a combination of the ``q_m`` with weights
     summing to at least 1. The cell with the lowest bound is bisected along its longest edge
     until that bound is within 2 % of the smallest distance sampled, or 20 000 cells are spent
-    (the bound reached is still proven). ``mu0``: the closed form of :func:`_mu0_lower` from
-    ``v0_lower`` (tight for small bounds only; the same branch and bound on ``S^5`` is far
-    slower). Upper bounds are distances attained at sampled directions (:func:`nonsingularity`
-    and the cells' midpoints). A ``v0_lower`` of 0 means the test could not certify the
-    polytope non-singular (a direction with a zero or near-zero distance exists). Cached;
-    about a second per bound set.
+    (the bound reached is still proven). ``mu0``: the better of the closed form of
+    :func:`_mu0_lower` and a branch and bound on ``S^5`` with the second-order cell bound of
+    :func:`_mu0_cell_bound` (:func:`_certified_mu0`; 10 % or 6500 cells). Upper bounds are
+    distances attained at sampled directions (:func:`nonsingularity` and the cells' centres).
+    A ``v0_lower`` of 0 means the test could not certify the polytope non-singular (a
+    direction with a zero or near-zero distance exists). Cached; ``v0`` about a second,
+    ``mu0`` up to about 30 s per bound set.
     """
     rpy = _hashable(_parse_bounds(rpy_bounds, "rpy_bounds", half_width=np.pi / 2))
     v0 = _certified_v0(rpy)
     if xyz_bounds is None:
         return Certificate(*v0, None, None)
     xyz = _hashable(_parse_bounds(xyz_bounds, "xyz_bounds", half_width=np.inf))
-    R, t = pbvs_factors(np.array(rpy), np.array(xyz))[:2]
-    return Certificate(*v0, _mu0_lower(R, t, v0[0]), _mu0(rpy, xyz))
+    return Certificate(*v0, *_certified_mu0(rpy, xyz))
 
 
 # -- helpers --------------------------------------------------------------------------------
@@ -366,3 +372,161 @@ def _cell_bound(V: np.ndarray, cell: np.ndarray) -> float:
     if norm <= _ZERO_DISTANCE:
         return 0.0
     return max(float(np.min(points @ w)) / norm - _ROUNDING, 0.0)
+
+
+@functools.lru_cache(maxsize=32)
+def _certified_mu0(
+    rpy: tuple[tuple[float, float], ...], xyz: tuple[tuple[float, float], ...]
+) -> tuple[float, float]:
+    """``(lower, upper)`` of ``mu0`` for hashable ``(3, 2)`` bounds (cached; docs/paper000.md
+    §1.6).
+
+    Best-first branch and bound on ``S^5`` up to sign. A cell is the cone over a box
+    ``[lo, hi]`` of the gnomonic coordinates of a face of the cube (``y_face = 1``, the other
+    five coordinates in ``[-1, 1]``): the six faces cover every direction or its negative, and
+    a split at one midpoint keeps the cover exact. The lowest cell (bound of
+    :func:`_mu0_cell_bound`, or its parent's if higher: a child is part of its parent) is
+    halved along its angularly longest side until that bound is within 10 % of the smallest
+    distance sampled, or 6500 cells are spent. The result is the better of the lowest cell
+    bound and the closed form of :func:`_mu0_lower`. The search is
+    skipped when the closed form is already within 10 %; it stops early when it can no longer
+    beat the closed form within the budget (every open cell below it still needs a split, i.e.
+    two more cells) or when more than 650 open cells lie below it (far from beating it).
+    """
+    v0_lower = _certified_v0(rpy)[0]
+    if v0_lower <= 0.0:
+        return 0.0, _mu0(rpy, xyz)
+    R, t = pbvs_factors(np.array(rpy), np.array(xyz))[:2]
+    closed = _mu0_lower(R, t, v0_lower)
+    M = pbvs_polytope(np.array(rpy), np.array(xyz))
+    upper = _mu0(rpy, xyz)
+    if closed >= (1.0 - _MU0_TOLERANCE) * upper:
+        return closed, upper
+    heap: list[tuple[float, int, int, np.ndarray, np.ndarray, float]] = []
+    for face in range(6):
+        lo, hi = -np.ones(5), np.ones(5)
+        bound, value, tau = _mu0_cell_bound(M, face, lo, hi, 0.1)
+        upper = min(upper, value)
+        heap.append((bound, face, face, lo, hi, tau))
+    heapq.heapify(heap)
+    count, below = len(heap), sum(cell[0] < closed for cell in heap)
+    while heap[0][0] < (1.0 - _MU0_TOLERANCE) * upper and 2 * below <= _MU0_CELLS - count:
+        if below > _MU0_CELLS // 10:
+            return closed, upper  # far from beating the closed form: stop early
+        parent, _, face, lo, hi, tau = heapq.heappop(heap)
+        below -= parent < closed
+        axis = _longest_side(face, lo, hi)
+        lower_hi, upper_lo = hi.copy(), lo.copy()
+        lower_hi[axis] = upper_lo[axis] = 0.5 * (lo[axis] + hi[axis])
+        for child_lo, child_hi in ((lo, lower_hi), (upper_lo, hi)):
+            bound, value, child_tau = _mu0_cell_bound(M, face, child_lo, child_hi, tau)
+            bound = max(bound, parent)  # the parent's bound holds on its part too
+            upper = min(upper, value)
+            below += bound < closed
+            heapq.heappush(heap, (bound, count, face, child_lo, child_hi, child_tau))
+            count += 1
+    return max(closed, heap[0][0]), upper
+
+
+def _gnomonic(face: int, x: np.ndarray) -> np.ndarray:
+    """Unit directions of the gnomonic coordinates ``x`` (``(..., 5)``) of a cube face."""
+    y = np.insert(x, face, 1.0, axis=-1)
+    return y / np.linalg.norm(y, axis=-1, keepdims=True)
+
+
+def _longest_side(face: int, lo: np.ndarray, hi: np.ndarray) -> int:
+    """The box axis whose two face centres are farthest apart on the sphere."""
+    ends = np.tile((lo + hi) / 2, (2, 5, 1))
+    ends[0, range(5), range(5)], ends[1, range(5), range(5)] = lo, hi
+    return int(np.argmin(np.sum(_gnomonic(face, ends[0]) * _gnomonic(face, ends[1]), axis=1)))
+
+
+def _mu0_cell_bound(
+    M: np.ndarray, face: int, lo: np.ndarray, hi: np.ndarray, tau: float
+) -> tuple[float, float, float]:
+    """Proven lower bound of ``dist(0, conv{M_j^T y})`` over the unit ``y`` of a cell, the
+    distance at its centre and a multiplier to start its children with (docs/paper000.md
+    §1.6, "Certified bounds").
+
+    Any ``u != 0`` gives ``dist >= min_j u.M_j^T y / |u|``. First order: ``u`` = the centre's
+    min-norm point for the whole cell, checked at the 32 unit corners ``q_m`` (``y`` is a
+    combination of them with weights summing to at least 1). Second order: ``u = K y``, ``K``
+    the least-squares linear fit of ``f_c w(y) / |w(y)|`` at the centre and at 10 points
+    ``+-0.8`` half-width along the axes (``w(y)`` the min-norm point, ``f_c`` the centre's
+    distance). By AM-GM ``|Ky| |y| <= y^T D y``, ``D = (K^T K / f_c + f_c I) / 2``, and the cell
+    lies in the cap ``(c.y)^2 >= cos^2(r) |y|^2`` around its centre ``c`` (a convex cone holding
+    the corners); so if ``S_j - tau_j C - gamma D`` is positive semidefinite for every ``j``,
+    with ``S_j = sym(M_j K)``, ``C = c c^T - cos^2(r) I`` and any ``tau_j >= 0`` (S-lemma),
+    then ``u.M_j^T y >= gamma |u| |y|`` on the cell. ``gamma`` is the smallest eigenvalue of
+    ``L^-1 (S_j - tau_j C) L^-T`` (``D = L L^T``; ``tau_j`` from :func:`_s_lemma`), less a
+    relative 1e-9 for the rounding of the eigenvalues, and divided by ``1 + |L^-1 D L^-T - I|_F``
+    for the computed inverse ``L^-1``.
+    """
+    centre = _gnomonic(face, (lo + hi) / 2)
+    corners = _gnomonic(face, np.where(_CORNERS, hi, lo))
+    cos_r = float(np.min(corners @ centre)) - _ROUNDING
+    w, xi = min_norm_point(centre @ M, return_weights=True)
+    value = float(np.linalg.norm(w))
+    if value <= _ZERO_DISTANCE:
+        return 0.0, value, tau
+    first = float(np.min((M @ w) @ corners.T)) / value
+    offsets = np.diag(_FIT_FRACTION * (hi - lo) / 2)
+    samples = np.vstack([centre, _gnomonic(face, (lo + hi) / 2 + np.vstack([offsets, -offsets]))])
+    support = np.flatnonzero(xi)
+    fitted = np.array([w] + [min_norm_point(y @ M, start=support) for y in samples[1:]])
+    targets = fitted * (value / np.linalg.norm(fitted, axis=1))[:, None]
+    K = np.linalg.lstsq(samples, targets, rcond=None)[0].T
+    D = 0.5 * (K.T @ K / value + value * np.eye(6))
+    Li = np.linalg.inv(np.linalg.cholesky(D))
+    S = M @ K
+    W = Li @ (0.5 * (S + np.swapaxes(S, 1, 2))) @ Li.T
+    E = Li @ (np.outer(centre, centre) - cos_r**2 * np.eye(6)) @ Li.T
+    gamma, taus = _s_lemma(W, E, tau)
+    scale = float(np.max(np.linalg.norm(W, axis=(1, 2)))) + np.max(taus) * np.linalg.norm(E)
+    residual = float(np.linalg.norm(Li @ D @ Li.T - np.eye(6))) + _ROUNDING
+    second = (gamma - _EIG_MARGIN * scale) / (1.0 + residual)
+    return max(first - _ROUNDING, second - _ROUNDING, 0.0), value, float(np.median(taus))
+
+
+def _s_lemma(W: np.ndarray, E: np.ndarray, tau: float) -> tuple[float, np.ndarray]:
+    """``min_j max_{tau_j >= 0} lambda_min(W_j - tau_j E)`` from below, and the ``tau_j``.
+
+    Every row starts at ``tau``; the lowest rows are searched by golden section in
+    ``log(tau)`` (``lambda_min`` is concave in ``tau``, so unimodal) and at ``tau = 0``, the other
+    rows are tried at the median of the searched ``tau_j``, for up to three rounds while the
+    lowest row is not a searched one. Any ``tau_j >= 0`` is valid: the search need not be exact.
+    """
+
+    def smallest(rows: np.ndarray, t: np.ndarray | float) -> np.ndarray:
+        return np.linalg.eigvalsh(W[rows] - np.reshape(t, (-1, 1, 1)) * E)[:, 0]
+
+    taus = np.full(len(W), tau)
+    values = smallest(np.arange(len(W)), tau)
+    searched = np.zeros(len(W), dtype=bool)
+    for _ in range(3):
+        rows = np.flatnonzero(~searched)[np.argsort(values[~searched])[:_TAU_ROWS]]
+        a, b = np.full((2, len(rows)), np.log(_TAU_RANGE)[:, None])
+        x = np.stack([b - _PHI * (b - a), a + _PHI * (b - a)])
+        fx = np.stack([smallest(rows, np.exp(x[0])), smallest(rows, np.exp(x[1]))])
+        for _ in range(_TAU_STEPS):
+            right = fx[0] < fx[1]  # the maximum lies in [x0, b]
+            a, b = np.where(right, x[0], a), np.where(right, b, x[1])
+            new = np.where(right, a + _PHI * (b - a), b - _PHI * (b - a))
+            f_new = smallest(rows, np.exp(new))
+            x = np.where(right, [x[1], new], [new, x[0]])
+            fx = np.where(right, [fx[1], f_new], [f_new, fx[0]])
+        candidates = np.stack([fx[0], fx[1], smallest(rows, 0.0), values[rows]])
+        where = np.stack([np.exp(x[0]), np.exp(x[1]), np.zeros(len(rows)), taus[rows]])
+        best = np.argmax(candidates, axis=0)
+        values[rows], taus[rows] = candidates[best, range(len(rows))], where[best, range(len(rows))]
+        searched[rows] = True
+        rest = np.flatnonzero(~searched)
+        if searched[np.argmin(values)] or len(rest) == 0:
+            break
+        common = float(np.median(taus[searched]))
+        tried = smallest(rest, common)
+        better = tried > values[rest]
+        values[rest[better]], taus[rest[better]] = tried[better], common
+        if searched[np.argmin(values)]:
+            break
+    return float(values.min()), taus

@@ -6,7 +6,14 @@ import pytest
 from pbvs_harness import DEG, RPY, XYZ
 
 from controllers import PBVSMFPT, certify_nonsingularity, min_norm_point, pbvs_polytope
-from controllers.pbvs_polytope import _cell_bound, _rotation_vertices
+from controllers.pbvs_polytope import (
+    _cell_bound,
+    _gnomonic,
+    _mu0_cell_bound,
+    _mu0_lower,
+    _rotation_vertices,
+    pbvs_factors,
+)
 
 SINGULAR = (1 * DEG, 66.95 * DEG)  # docs/paper000.md §1.6: singular from about 66.94 deg
 
@@ -73,6 +80,7 @@ def test_a_cell_bound_is_below_every_direction_of_its_cone(n):
 
 def test_the_guaranteed_rate_uses_the_certified_mu0():
     policy = PBVSMFPT(RPY["RPY-a"], XYZ["XYZ-a"], eta=0.5)
+    assert "certificate" not in vars(policy)  # the mu0 search waits for its first use
     lower = certify_nonsingularity(RPY["RPY-a"], XYZ["XYZ-a"]).mu0_lower
     assert policy.guaranteed_rate == 0.5 * lower**2
     assert policy.v0 == certify_nonsingularity(RPY["RPY-a"]).v0_lower
@@ -80,6 +88,54 @@ def test_the_guaranteed_rate_uses_the_certified_mu0():
     assert euler.guaranteed_rate is None  # Eq. (34) holds at the goal only
 
 
-def test_mu0_certificate_is_within_ten_percent_for_the_mfpt1_bounds():
-    """docs/paper000.md §1.6: the closed-form bound is tight for small bounds (0.675 reference)."""
-    assert certify_nonsingularity(RPY["RPY-a"], XYZ["XYZ-a"]).mu0_lower >= 0.9 * 0.67500
+@pytest.mark.parametrize("rpy_xyz", [("RPY-b", "XYZ-a"), ("RPY-c", "XYZ-b")])
+def test_a_mu0_cell_bound_is_below_every_direction_of_its_box(rpy_xyz):
+    """The second-order cell bound of docs/paper000.md §1.6: below the distance at the corners
+    and at random directions of random boxes on random cube faces, and not vacuous on small
+    boxes."""
+    rng = np.random.default_rng(11)
+    M = pbvs_polytope(RPY[rpy_xyz[0]], XYZ[rpy_xyz[1]])
+    for width in (0.6, 0.2, 0.05, 0.01):
+        for face in rng.integers(0, 6, size=3):
+            lo = rng.uniform(-1.0, 1.0 - width, size=5)
+            hi = lo + width * rng.uniform(0.5, 1.0, size=5)
+            bound, value, _ = _mu0_cell_bound(M, int(face), lo, hi, 0.1)
+            corners = np.where(np.indices((2,) * 5).reshape(5, -1).T, hi, lo)
+            inside = lo + rng.random((300, 5)) * (hi - lo)
+            distances = _distances(M, _gnomonic(int(face), np.vstack([corners, inside])))
+            assert 0.0 <= bound <= min(distances.min(), value)
+            if width <= 0.05:
+                assert bound >= 0.5 * distances.min()
+
+
+def _closed_form(rpy: str, xyz: str) -> float:
+    R, t = pbvs_factors(RPY[rpy], XYZ[xyz])[:2]
+    return _mu0_lower(R, t, certify_nonsingularity(RPY[rpy]).v0_lower)
+
+
+@pytest.mark.parametrize(
+    ("rpy", "xyz", "mu0", "ratio"),
+    [
+        ("RPY-a", "XYZ-a", 0.67500, 0.9),  # the closed form already reaches 93 %
+        pytest.param("RPY-a", "XYZ-b", 0.48314, 0.9, marks=pytest.mark.slow),
+        pytest.param("RPY-b", "XYZ-b", 0.30147, 0.6, marks=pytest.mark.slow),
+    ],
+)
+def test_mu0_certificate_reaches_its_documented_fraction_of_the_reference(rpy, xyz, mu0, ratio):
+    """docs/paper000.md §1.6, "Certified bounds": 90 % of the reference for RPY-a with either
+    translation box; the branch and bound improves on the closed form for RPY-b + XYZ-b."""
+    c = certify_nonsingularity(RPY[rpy], XYZ[xyz])
+    assert c.mu0_lower <= mu0 <= c.mu0_upper + 1e-5
+    # the search stops at 90 % of its own attained upper bound, which matches the reference
+    # to the reference's 5 digits: compare with the smaller of the two
+    assert c.mu0_lower >= ratio * min(mu0, c.mu0_upper)
+    assert c.mu0_lower >= _closed_form(rpy, xyz)
+
+
+@pytest.mark.slow
+def test_the_branch_and_bound_mu0_holds_on_dense_random_directions():
+    rng = np.random.default_rng(6)
+    c = certify_nonsingularity(RPY["RPY-a"], XYZ["XYZ-b"])
+    assert c.mu0_lower > _closed_form("RPY-a", "XYZ-b")  # the branch and bound decided
+    M = pbvs_polytope(RPY["RPY-a"], XYZ["XYZ-b"])
+    assert _distances(M, _unit(rng, 6, 2000)).min() >= c.mu0_lower
