@@ -16,13 +16,11 @@ import importlib.util
 import math
 import re
 import signal
-import subprocess
 import sys
 import warnings
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
-from importlib.metadata import PackageNotFoundError, version
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
@@ -304,36 +302,6 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
     return (max(0.0, centre - half), min(1.0, centre + half))
-
-
-def provenance() -> dict[str, str]:
-    """Package versions and the git commit, recorded beside every result."""
-    out = {}
-    for pkg in (
-        "vsenvs",
-        "mujoco",
-        "gymnasium",
-        "stable-baselines3",
-        "torch",
-        "numpy",
-        "opencv-python-headless",
-    ):
-        try:
-            out[pkg] = version(pkg)
-        except PackageNotFoundError:
-            out[pkg] = "not installed"
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            capture_output=True,
-            text=True,
-            check=True,
-            cwd=Path(__file__).parent,
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        commit = "unknown"
-    out["git_commit"] = commit
-    return out
 
 
 def as_dicts(results: Iterable[EpisodeResult]) -> list[dict[str, Any]]:

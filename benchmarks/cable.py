@@ -29,7 +29,7 @@ from tqdm import tqdm
 
 import vsenvs  # noqa: F401  (registers the IDs)
 from benchmarks import command_parser
-from benchmarks._evaluation import provenance
+from benchmarks._provenance import provenance
 from controllers import CableMFPT
 from vsenvs.envs.cable_robot import P0, PT
 from vsenvs.robots.cable import (

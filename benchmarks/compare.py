@@ -57,9 +57,9 @@ from benchmarks._evaluation import (
     Job,
     as_dicts,
     iter_jobs,
-    provenance,
     wilson_interval,
 )
+from benchmarks._provenance import provenance
 from benchmarks.agents import shipped_agents
 from controllers import Policy
 

@@ -27,7 +27,7 @@ from tqdm import tqdm
 
 import vsenvs  # noqa: F401  (registers the environments)
 from benchmarks import command_parser
-from benchmarks._evaluation import provenance
+from benchmarks._provenance import provenance
 from controllers import IBVSClassic, IBVSLyapunovGain, project_error, sampled_step
 from controllers.geometry import log_so3
 

@@ -33,7 +33,7 @@ from tqdm import tqdm
 
 import vsenvs  # noqa: F401  (registers the IDs)
 from benchmarks import command_parser
-from benchmarks._evaluation import provenance
+from benchmarks._provenance import provenance
 from controllers import PBVSMFPT, PBVSGradient, certify_nonsingularity
 from vsenvs.envs.pbvs_arm import RPY_BOUNDS, SCENARIOS, XYZ_BOUNDS
 

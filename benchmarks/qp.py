@@ -25,7 +25,7 @@ import qpsolvers
 from tqdm import tqdm
 
 from benchmarks import command_parser
-from benchmarks._evaluation import provenance
+from benchmarks._provenance import provenance
 from controllers import min_norm_point, min_norm_point_qp, omega, pbvs_factors, ypr_rotation
 from controllers.geometry import adjoint, inverse, pose
 

@@ -13,8 +13,11 @@ medians of ``--repeats`` timed blocks, beside ratios measured in the same run:
 Then the time split of ``vsenvs/PBVSArm-v0`` in closed loop with ``PBVSMFPT`` (MFPT-1
 bounds, eta = 0.5): the same calls the env makes are timed (physics = the servo's kinematic
 updates, servo/IK = the rest of the servo, rendering, detection, keypoints, PnP, the rest of
-the step: the task's observation, true error and reward; controller: ``predict``).
+the step: the task's observation, true error and reward; controller: ``predict``), beside the
+floors of the three parts measured alone in the same run: one kinematic update, one IPPE PnP
+on the same corners, one min-norm point of the same 512 rows.
 
+Last, the issue's targets, each with the value measured here and "met" or the shortfall.
 Writes ``results/speed.md`` and prints it.
 """
 
@@ -32,9 +35,10 @@ import numpy as np
 from tqdm import tqdm
 
 import vsenvs  # noqa: F401  (registers the IDs)
-from benchmarks._evaluation import provenance
+from benchmarks import command_parser
+from benchmarks._provenance import provenance
 from benchmarks.pbvs import scenario_kwargs
-from controllers import PBVSMFPT
+from controllers import PBVSMFPT, min_norm_point, omega
 from vsenvs.sensors import devices
 
 #: (env ID, kwargs, PPO ratio measured): every task and sensor; PPO on the training sensors.
@@ -141,6 +145,7 @@ def measure(sensor: str, size: tuple[int, int], steps: int) -> dict:
     timers.wrap(devices, "estimate_pose", "PnP")
     timed_wall, control = _loop(env, policy, steps, timers)
     timers.restore()
+    floors = _floors(base, policy)
     env.close()
     split = dict(timers.total)
     split["rest of step"] = (
@@ -154,8 +159,34 @@ def measure(sensor: str, size: tuple[int, int], steps: int) -> dict:
         "steps_per_s": steps / wall,
         "rtf": steps * base.control_period / wall,
         "split_ms": {k: 1e3 * v / steps for k, v in split.items()},
+        "floors_ms": floors,
         "model": base.sim.model,
     }
+
+
+def _floors(base: gym.Env, policy: PBVSMFPT, calls: int = 200) -> dict[str, float]:
+    """Milliseconds of one kinematic update, one IPPE PnP on the env's current corners and one
+    min-norm point of its current 512 rows: what each part of a step cannot go below."""
+    import cv2
+
+    from vsenvs.sensors.checkerboard import estimate_pose
+
+    pixels = base.board_camera.corners(np.random.default_rng(0))
+    objects, K = base.board.object_points(), base.camera.K
+    y = base._error(estimate_pose(pixels, base.camera, base.board))
+    rows = omega(policy.factors, y)
+    calls_of = {
+        "physics": base.sim.kinematics,
+        "PnP": lambda: cv2.solvePnP(objects, pixels, K, None, flags=cv2.SOLVEPNP_IPPE),
+        "controller": lambda: min_norm_point(rows),
+    }
+    floors = {}
+    for label, call in calls_of.items():
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            call()
+        floors[label] = 1e3 * (time.perf_counter() - t0) / calls
+    return floors
 
 
 def _median_rate(run, repeats: int) -> float:
@@ -228,6 +259,7 @@ def ppo_rate(make_env, steps: int) -> tuple[int, float]:
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.logger import Logger
 
     torch.set_num_threads(1)
     venv = make_vec_env(make_env, n_envs=2, seed=0)
@@ -235,6 +267,7 @@ def ppo_rate(make_env, steps: int) -> tuple[int, float]:
         "MultiInputPolicy" if isinstance(venv.observation_space, gym.spaces.Dict) else "MlpPolicy"
     )
     model = PPO(policy, venv, n_steps=256, batch_size=128, n_epochs=4, seed=0, device="cpu")
+    model.set_logger(Logger(folder=None, output_formats=[]))  # no /tmp/SB3-<date> folder
     t0 = time.perf_counter()
     model.learn(total_timesteps=steps)
     wall = time.perf_counter() - t0
@@ -306,8 +339,75 @@ def split_table(results: dict) -> list[str]:
     return lines
 
 
+def floor_table(result: dict) -> list[str]:
+    """Each part of the keypoints step against its floor (:func:`_floors`), target 2x."""
+    parts = {"physics": "physics + servo/IK", "PnP": "PnP", "controller": "controller"}
+    lines = [
+        "| part | per step (ms) | its floor (ms) | ratio (target <= 2x) |",
+        "| --- | --- | --- | --- |",
+    ]
+    split = result["split_ms"]
+    for key, label in parts.items():
+        value = split[key] + (split["servo/IK"] if key == "physics" else 0.0)
+        floor = result["floors_ms"][key]
+        lines.append(f"| {label} | {value:.3f} | {floor:.3f} | {value / floor:.1f}x |")
+    return lines
+
+
+def target_table(rows: dict, split: dict, step_rtf: float) -> list[str]:
+    """The issue's targets against the values measured in this run."""
+    keypoints = split[SENSORS[0]]
+
+    def row(env_id: str, **kwargs: Any) -> dict:
+        return rows[(env_id, tuple(kwargs.items()))]
+
+    pbvs, image = (
+        row("vsenvs/PBVSArm-v0", sensor="keypoints"),
+        row("vsenvs/PBVSArm-v0", sensor="image", image_size=(640, 480)),
+    )
+    cable = row("vsenvs/CableRobot-v0", sensor="position")
+    ibvs = row("vsenvs/IBVS3D-v0", robot="ideal", sensor="points")
+    checks = [  # (measure, value, target, higher is better, unit)
+        ("PBVS keypoints + MFPT, steps/s", keypoints["steps_per_s"], 2000, True, ""),
+        (
+            "PBVS keypoints + MFPT, real-time factor / raw mj_step's",
+            keypoints["rtf"] / step_rtf,
+            1.0,
+            True,
+            "x",
+        ),
+        ("PBVS keypoints, random actions, steps/s", pbvs["steps_per_s"], 2000, True, ""),
+        ("cable (position), random actions, steps/s", cable["steps_per_s"], 2000, True, ""),
+        ("IBVS3D (ideal, points), random actions, steps/s", ibvs["steps_per_s"], 2000, True, ""),
+        ("PBVS rendered 640x480, steps/s", image["steps_per_s"], 40, True, ""),
+        (
+            "PBVS rendered 640x480, step / bare render",
+            image.get("step_over_render", np.nan),
+            1.3,
+            False,
+            "x",
+        ),
+    ]
+    for label, r in (("PBVS", pbvs), ("cable", cable), ("IBVS3D", ibvs)):
+        if "ppo_steps_per_s" in r:
+            ratio = r["ppo_steps_per_s"] / r["ppo_trivial_steps_per_s"]
+            checks.append((f"PPO on {label} / PPO on a trivial env", ratio, 0.6, True, "x"))
+    lines = ["| target | measured | goal | verdict |", "| --- | --- | --- | --- |"]
+    for label, value, goal, higher, unit in checks:
+        met = value >= goal if higher else value <= goal
+        verdict = "met" if met else f"short by {_shortfall(max(goal / value, value / goal))}"
+        sign = ">=" if higher else "<="
+        lines.append(f"| {label} | {value:.2f}{unit} | {sign} {goal}{unit} | {verdict} |")
+    return lines
+
+
+def _shortfall(ratio: float) -> str:
+    """``1.9x``, or ``0.3 %`` when the factor is under 1.1."""
+    return f"{ratio:.1f}x" if ratio >= 1.1 else f"{100 * (ratio - 1):.1f} %"
+
+
 def main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks speed", description=__doc__)
+    parser = command_parser("speed", __doc__)
     parser.add_argument("--steps", type=int, default=200, help="timed steps per block, analytic")
     parser.add_argument("--rendered-steps", type=int, default=10, help="same, rendered sensors")
     parser.add_argument("--repeats", type=int, default=3, help="timed blocks (median)")
@@ -324,7 +424,7 @@ def main(argv: list[str]) -> int:
     for sensor, size in tqdm(SENSORS, desc="PBVS split"):
         steps = args.split_steps if sensor == "keypoints" else max(args.split_steps // 10, 10)
         split[(sensor, size)] = measure(sensor, size, steps)
-    step_rtf, per_tick = raw_physics(split[SENSORS[0]]["model"], args.physics_seconds)
+    step_rtf, per_update = raw_physics(split[SENSORS[0]]["model"], args.physics_seconds)
     text = [
         f"## Environment speed (random actions; medians of {args.repeats} blocks)",
         "",
@@ -334,9 +434,14 @@ def main(argv: list[str]) -> int:
         "",
         *split_table(split),
         "",
-        f"Raw MuJoCo, same model: mj_step {step_rtf:.0f}x real time (2 ms step); kinematic "
-        f"update {1e6 * per_tick:.1f} us per servo tick (10 ticks per 0.15 s period: "
-        f"{0.15 / (10 * per_tick):.0f}x real time).",
+        *floor_table(split[SENSORS[0]]),
+        "",
+        f"Raw MuJoCo, same model: mj_step {step_rtf:.0f}x real time (2 ms step); one kinematic "
+        f"update {1e6 * per_update:.1f} us.",
+        "",
+        "## Targets (issue 14)",
+        "",
+        *target_table(rows, split, step_rtf),
         "",
         "```json",
         json.dumps(provenance(), indent=1),

@@ -7,6 +7,8 @@ is pure numpy/scipy (no MuJoCo), so the controllers may use it.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -43,13 +45,61 @@ def vee(S: np.ndarray) -> np.ndarray:
 
 
 def exp_so3(phi: np.ndarray) -> np.ndarray:
-    """Rotation matrix of the rotation vector ``phi`` (rad)."""
-    return Rotation.from_rotvec(np.asarray(phi, dtype=float)).as_matrix()
+    """Rotation matrix of the rotation vector ``phi`` (rad), or ``(N, 3, 3)`` of ``(N, 3)``.
+
+    One vector: Rodrigues' formula ``I + sin(t)/t K + (1 - cos t)/t^2 K^2`` (``K = [phi]x``,
+    ``t = |phi|``; Taylor terms below ``t = 1e-4``), in floats: the environments' hot path.
+    """
+    phi = np.asarray(phi, dtype=float)
+    if phi.shape != (3,):
+        return Rotation.from_rotvec(phi).as_matrix()
+    x, y, z = phi.tolist()
+    t2 = x * x + y * y + z * z
+    if t2 < 1e-8:
+        a, b = 1.0 - t2 / 6.0, 0.5 - t2 / 24.0
+    else:
+        t = math.sqrt(t2)
+        a, b = math.sin(t) / t, (1.0 - math.cos(t)) / t2
+    return np.array(
+        [
+            [1.0 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y],
+            [b * x * y + a * z, 1.0 - b * (x * x + z * z), b * y * z - a * x],
+            [b * x * z - a * y, b * y * z + a * x, 1.0 - b * (x * x + y * y)],
+        ]
+    )
 
 
 def log_so3(R: np.ndarray) -> np.ndarray:
-    """Rotation vector ``theta*u`` of ``R`` (rad), ``theta`` in [0, pi]."""
-    return Rotation.from_matrix(np.asarray(R, dtype=float)).as_rotvec()
+    """Rotation vector ``theta*u`` of ``R`` (rad), ``theta`` in [0, pi]; ``(N, 3)`` of ``(N, 3,
+    3)``.
+
+    One matrix: its unit quaternion by Shepperd's method (the largest of the four squared
+    components first: exact to rounding at every angle, including pi), then ``2 atan2(|v|,
+    w) v / |v|``, in floats: the environments' hot path.
+    """
+    R = np.asarray(R, dtype=float)
+    if R.shape != (3, 3):
+        return Rotation.from_matrix(R).as_rotvec()
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+    trace = r00 + r11 + r22
+    if trace >= r00 and trace >= r11 and trace >= r22:
+        w = 0.5 * math.sqrt(max(1.0 + trace, 0.0))
+        x, y, z = (r21 - r12) / (4 * w), (r02 - r20) / (4 * w), (r10 - r01) / (4 * w)
+    elif r00 >= r11 and r00 >= r22:
+        x = 0.5 * math.sqrt(max(1.0 + r00 - r11 - r22, 0.0))
+        w, y, z = (r21 - r12) / (4 * x), (r01 + r10) / (4 * x), (r02 + r20) / (4 * x)
+    elif r11 >= r22:
+        y = 0.5 * math.sqrt(max(1.0 - r00 + r11 - r22, 0.0))
+        w, x, z = (r02 - r20) / (4 * y), (r01 + r10) / (4 * y), (r12 + r21) / (4 * y)
+    else:
+        z = 0.5 * math.sqrt(max(1.0 - r00 - r11 + r22, 0.0))
+        w, x, y = (r10 - r01) / (4 * z), (r02 + r20) / (4 * z), (r12 + r21) / (4 * z)
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    s = math.sqrt(x * x + y * y + z * z)
+    # theta / s with theta = 2 atan2(s, w); its series 2/w (1 - s^2/(3 w^2)) where s/w is tiny
+    factor = 2.0 * math.atan2(s, w) / s if s > 1e-6 * w else 2.0 / w * (1.0 - s * s / (3 * w * w))
+    return np.array([x * factor, y * factor, z * factor])
 
 
 def pose(R: np.ndarray, t: np.ndarray) -> np.ndarray:

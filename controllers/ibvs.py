@@ -10,6 +10,7 @@ policies. Both read ``features``, ``target`` and ``velocity_limits`` from a Dict
 
 from __future__ import annotations
 
+import math
 from abc import abstractmethod
 from typing import Any, NamedTuple
 
@@ -58,12 +59,28 @@ def interaction_matrix(s: np.ndarray) -> np.ndarray:
     Block row i is ``[-I_3, [s_i]x]``, so ``L(s) nu = S^T(w) s - v`` (Eq. (13)): the rate of the
     points (m/s) seen from a camera moving with body twist ``nu``. ``s``: (3n,) or (n, 3), m.
     """
-    pts = _points(s)
-    L = np.empty((3 * len(pts), 6))
-    for i, p in enumerate(pts):
-        L[3 * i : 3 * i + 3, :3] = -np.eye(3)
-        L[3 * i : 3 * i + 3, 3:] = hat(p)
-    return L
+    return _interaction(_points(s))
+
+
+_MINUS_I = -np.eye(3)
+
+
+def _interaction(pts: np.ndarray) -> np.ndarray:
+    """:func:`interaction_matrix` of checked (n, 3) points: the blocks ``[-I_3, [s_i]x]`` of
+    every point at once (entry for entry those of ``-np.eye(3)`` and :func:`hat`)."""
+    x, y, z = pts[:, 0], pts[:, 1], pts[:, 2]
+    L = np.zeros((len(pts), 3, 6))
+    L[:, :, :3] = _MINUS_I
+    L[:, 0, 4], L[:, 0, 5] = -z, y
+    L[:, 1, 3], L[:, 1, 5] = z, -x
+    L[:, 2, 3], L[:, 2, 4] = -y, x
+    return L.reshape(3 * len(pts), 6)
+
+
+def _norm(x: np.ndarray) -> float:
+    """``||x||`` of a vector as ``np.linalg.norm`` computes it (``sqrt(x . x)``), without its
+    dispatch (this runs several times per command)."""
+    return math.sqrt(x.dot(x))
 
 
 def sampled_input_matrix(omega: np.ndarray, T: float) -> np.ndarray:
@@ -131,11 +148,11 @@ def project_error(s: np.ndarray, s_star: np.ndarray, alpha_floor: float = 1e-9) 
     if pts.shape != target.shape:
         raise ValueError(f"s has shape {pts.shape} but s_star has {target.shape}")
     e = (pts - target).ravel()
-    L = interaction_matrix(pts)
+    L = _interaction(pts)
     nu1 = np.linalg.lstsq(L, e, rcond=None)[0]
     e_I = L @ nu1
-    norm_I = float(np.linalg.norm(e_I))
-    alpha = float(np.linalg.norm(e)) / norm_I if norm_I > alpha_floor else 1.0
+    norm_I = _norm(e_I)
+    alpha = _norm(e) / norm_I if norm_I > alpha_floor else 1.0
     return ProjectedError(nu1, e_I, e - e_I, alpha)
 
 
@@ -191,11 +208,11 @@ def landing_function(e_M: float, e_L: float = 0.002, e_H: float = 0.005, mu: flo
     and ``mu + (1 - mu) q((e_M - e_L)/(e_H - e_L))`` between, ``C^2`` in ``e_M``. Section V-C
     values: ``e_L = 2 mm``, ``e_H = 5 mm``, ``mu = 0.25/sqrt(n)``.
     """
-    if not (0.0 < e_L < e_H and np.isfinite(e_H)):
+    if not (0.0 < e_L < e_H and math.isfinite(e_H)):
         raise ValueError(f"need 0 < e_L < e_H, got e_L={e_L!r}, e_H={e_H!r}")
     if not 0.0 < mu <= 1.0:
         raise ValueError(f"mu must be in (0, 1], got {mu!r}")
-    if not (np.isfinite(e_M) and e_M >= 0):
+    if not (math.isfinite(e_M) and e_M >= 0):
         raise ValueError(f"e_M must be a finite non-negative error (m), got {e_M!r}")
     x = min(max((e_M - e_L) / (e_H - e_L), 0.0), 1.0)
     return float(mu + (1.0 - mu) * quintic(x))
@@ -248,7 +265,7 @@ def velocity_limit_gain(nu1: np.ndarray, v_max: float, w_max: float) -> float:
     nu1 = np.asarray(nu1, dtype=float)
     gain = np.inf
     for part, limit in ((nu1[:3], v_max), (nu1[3:], w_max)):
-        norm = float(np.linalg.norm(part))
+        norm = _norm(part)
         if norm > 0:
             gain = min(gain, limit / norm)
     return gain
@@ -264,17 +281,17 @@ def lyapunov_gain(
     (s) and the limits ``v_max`` (m/s), ``w_max`` (rad/s). It is the minimiser of the cost (59)
     under (61b)-(61c); a term whose denominator is 0 is dropped.
     """
-    if not (np.isfinite(T) and T > 0):
+    if not (math.isfinite(T) and T > 0):
         raise ValueError(f"the sampling period T must be positive, got {T!r}")
-    if not (np.isfinite(alpha) and alpha >= 1.0 - 1e-12):
+    if not (math.isfinite(alpha) and alpha >= 1.0 - 1e-12):
         raise ValueError(f"alpha = |e|/|e_I| must be >= 1, got {alpha!r}")
     nu1 = np.asarray(nu1, dtype=float)
-    descent = landing / (T * (1.0 + alpha * float(np.linalg.norm(nu1[3:]))))
+    descent = landing / (T * (1.0 + alpha * _norm(nu1[3:])))
     return min(descent, velocity_limit_gain(nu1, v_max, w_max))
 
 
 def _check_limits(v_max: float, w_max: float) -> None:
-    if not (np.isfinite(v_max) and np.isfinite(w_max) and v_max > 0 and w_max > 0):
+    if not (math.isfinite(v_max) and math.isfinite(w_max) and v_max > 0 and w_max > 0):
         raise ValueError(f"velocity limits must be positive, got v^M={v_max!r}, w^M={w_max!r}")
 
 
@@ -324,7 +341,7 @@ class _IBVSPolicy(Policy):
         """Camera body twist ``(v, w)`` (m/s, rad/s) for one observation (Eq. (25))."""
         v_max, w_max = (float(x) for x in np.asarray(observation["velocity_limits"]))
         proj = project_error(observation["features"], observation["target"], self.alpha_floor)
-        e_M = float(np.linalg.norm(proj.e_I + proj.e_N)) / np.sqrt(self.n_points)
+        e_M = _norm(proj.e_I + proj.e_N) / np.sqrt(self.n_points)
         return -self.gain(proj, e_M, v_max, w_max) * proj.nu1, memory
 
 

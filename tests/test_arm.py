@@ -59,8 +59,8 @@ def test_site_jacobian_matches_finite_differences(name):
 @pytest.mark.parametrize("name", ["ur10e", "iiwa7"])
 def test_servo_executes_a_commanded_body_twist(name):
     """One control period (0.15 s) of a twist at the PBVS action scale: the flange moves by
-    D = [exp(tau w), tau v] to within 5e-5 m / 5e-5 rad (measured: at most 7 um, 13 urad; the
-    residual of the last 8 ms tick of the differential IK)."""
+    D = [exp(tau w), tau v] to within 1e-10 m / rad (the Newton solve's 1e-11 tolerance; the
+    servo's 8 ms ticks of differential IK left up to 36 um / 60 urad)."""
     arm, rng = _arm(name), np.random.default_rng(2)
     arm.set_configuration(START[name])
     for _ in range(5):
@@ -73,8 +73,8 @@ def test_servo_executes_a_commanded_body_twist(name):
         np.testing.assert_allclose(report.commanded[:3, 3], 0.15 * twist[:3], atol=1e-15)
         np.testing.assert_allclose(log_so3(report.commanded[:3, :3]), 0.15 * twist[3:], atol=1e-12)
         residual = inverse(report.commanded) @ achieved
-        assert np.linalg.norm(residual[:3, 3]) < 5e-5
-        assert np.linalg.norm(log_so3(residual[:3, :3])) < 5e-5
+        assert np.linalg.norm(residual[:3, 3]) < 1e-10
+        assert np.linalg.norm(log_so3(residual[:3, :3])) < 1e-10
         np.testing.assert_allclose(report.tracking_error[0], np.linalg.norm(residual[:3, 3]))
 
 

@@ -120,3 +120,26 @@ def test_users_policy_and_agent_run_under_the_builtin_protocol_and_stdout_is_the
     assert of("mine") == of("CableMFPT") and len(of("mine")) == 4
     assert of("theirs") == of("SB3 PPO")
     assert any("mine" in line for line in (out / "compare_episodes.jsonl").read_text().splitlines())
+
+
+@pytest.mark.slow
+def test_speed_reports_every_row_the_split_against_its_floors_and_each_target(tmp_path, capsys):
+    """A tiny ``speed`` run: every environment row, the PBVS split with its floors, and a verdict
+    ("met" or the shortfall) for each target; the file equals stdout."""
+    from benchmarks import speed
+
+    argv = ["--steps", "5", "--rendered-steps", "2", "--repeats", "1", "--split-steps", "5"]
+    argv += ["--ppo-steps", "0", "--physics-seconds", "0.01", "--out", str(tmp_path)]
+    assert speed.main(argv) == 0
+    out = capsys.readouterr().out
+    assert out == (tmp_path / "speed.md").read_text()
+    for env_id, kwargs, _ in speed.ROWS:
+        assert speed._row_label(env_id, kwargs) in out
+    targets = out.split("## Targets")[1].split("```")[0]
+    verdicts = [
+        line.rsplit("|", 2)[1].strip()
+        for line in targets.splitlines()
+        if "| >=" in line or "| <=" in line
+    ]
+    assert len(verdicts) == 7 and all(v == "met" or v.startswith("short by ") for v in verdicts)
+    assert "its floor (ms)" in out

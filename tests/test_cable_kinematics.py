@@ -120,6 +120,38 @@ def test_remark_1_j23_nonzero_without_ab_parallel_to_y(change) -> None:
         jacobian_closed_form(CENTROID, M)
 
 
+def test_edge_distances_are_the_signed_distances_to_the_lines() -> None:
+    """Against the line through the two motors of each edge, by its unit normal (any frame)."""
+    rng = np.random.default_rng(7)
+    for motors in [PAPER_MOTORS, *(_frame(xC=x, yC=y) for x, y in rng.uniform(-0.2, 0.5, (5, 2)))]:
+        for p in rng.uniform(-0.5, 1.5, (50, 3)):
+            d = edge_distances(p, motors)
+            for i in range(3):
+                a, b, opposite = (motors[(i + k) % 3, :2] for k in (1, 2, 0))
+                normal = np.array([a[1] - b[1], b[0] - a[0]]) / np.linalg.norm(b - a)
+                normal *= np.sign(normal @ (opposite - a))  # pointing into the triangle
+                assert d[i] == pytest.approx(normal @ (p[:2] - a), abs=1e-12)
+
+
+def test_plant_region_checks_match_the_pure_functions() -> None:
+    """The plant's per-frame checks (set once at set_motors) name what region_exit names."""
+    from vsenvs.envs.cable_robot import CableRobotEnv
+
+    env = CableRobotEnv(motors="random", p_start="random", p_ref="random")
+    rng = np.random.default_rng(8)
+    for seed in range(5):
+        env.reset(seed=seed)
+        plant, motors = env.plant, env.plant.motors
+        for p in rng.uniform([-0.2, -0.2, 0.05], [1.1, 0.9, 0.9], (40, 3)):
+            env.sim.data.qpos[plant._qpos] = p
+            env.sim.model.tendon_range[plant._cables, 1] = lengths(p, motors)
+            got, want = plant.violation(), region_exit(p, motors)
+            if want is None:
+                assert got is None
+            else:
+                assert got == want._replace(reason=f"ball {want.reason}")
+
+
 def test_tensions_positive_inside_negative_beyond_an_edge() -> None:
     for p in interior_points(500, seed=4):
         assert np.all(tensions(p, PAPER_MOTORS) > 0.0)

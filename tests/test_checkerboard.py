@@ -197,6 +197,83 @@ def test_rendered_plane_matches_documented_placement():
     assert dt < 1.0 and dr < 0.1
 
 
+def test_sqpnp_matches_the_reprojection_error_minimum():
+    """SQPnP (object-space error) against IPPE refined by Levenberg-Marquardt (the minimum of
+    the reprojection error, the estimator before it): 100 noisy poses, 1280x1024."""
+    rng = np.random.default_rng(3)
+    gaps, ours, reference = [], [], []
+    for _ in range(100):
+        T = board_pose(rng.uniform(0.4, 0.7), rng.uniform(-0.4, 0.4, 3))
+        pixels = keypoint_corners(T, CAMERA, BOARD, noise_px=0.3, rng=rng)
+        _, rvec, tvec = cv2.solvePnP(
+            BOARD.object_points(), pixels, CAMERA.K, None, flags=cv2.SOLVEPNP_IPPE
+        )
+        rvec, tvec = cv2.solvePnPRefineLM(BOARD.object_points(), pixels, CAMERA.K, None, rvec, tvec)
+        T_lm = pose(cv2.Rodrigues(rvec)[0], tvec.ravel())
+        T_est = estimate_pose(pixels, CAMERA, BOARD)
+        gaps.append(pose_error(T_est, T_lm))
+        ours.append(pose_error(T_est, T))
+        reference.append(pose_error(T_lm, T))
+    # At most 0.08 mm / 0.023 deg apart (median 0.01 mm); each is 0.2 mm from the truth.
+    assert np.all(np.max(gaps, axis=0) < [0.15, 0.05])
+    np.testing.assert_allclose(np.median(ours, axis=0), np.median(reference, axis=0), rtol=0.05)
+
+
+def test_the_rms_bound_is_per_corner():
+    T = board_pose(0.5, (0.1, 0.2, 0.3))
+    pixels = keypoint_corners(T, CAMERA, BOARD, noise_px=1.0, rng=np.random.default_rng(0))
+    T_est = estimate_pose(pixels, CAMERA, BOARD)
+    reprojected = CAMERA.project(BOARD.object_points() @ T_est[:3, :3].T + T_est[:3, 3])[0]
+    rms = np.sqrt(np.mean(np.sum((reprojected - pixels) ** 2, axis=1)))
+    assert 1.0 < rms < 2.0
+    assert estimate_pose(pixels, CAMERA, BOARD, max_rms_px=rms * 1.001) is not None
+    assert estimate_pose(pixels, CAMERA, BOARD, max_rms_px=rms * 0.999) is None
+
+
+def _searched_shapes(monkeypatch) -> list:
+    """Record the shape of every image ``findChessboardCorners`` searches."""
+    shapes = []
+    find = cv2.findChessboardCorners
+
+    def recording(image, *args, **kwargs):
+        shapes.append(image.shape)
+        return find(image, *args, **kwargs)
+
+    monkeypatch.setattr(cv2, "findChessboardCorners", recording)
+    return shapes
+
+
+def test_search_near_the_last_corners_then_the_whole_image(monkeypatch):
+    """With the previous frame's corners the board is searched in the region around them
+    only, and the corners are those of the whole-image search; a board that jumped out of
+    that region, or a wrong hint, falls back to the whole image."""
+    T = board_pose(0.7, ANGLES[0])
+    image = warped_image(T)
+    alone = detect_corners(image, BOARD)
+    moved = T.copy()
+    moved[0, 3] += 0.02  # one frame later: 2 cm along x (about 30 px)
+    near = detect_corners(warped_image(moved), BOARD)
+    shapes = _searched_shapes(monkeypatch)
+    tracked = detect_corners(image, BOARD, near=near)
+    np.testing.assert_allclose(tracked, alone, atol=2e-3)
+    assert len(shapes) == 1 and shapes[0][0] * shapes[0][1] < 0.6 * CAMERA.width * CAMERA.height
+    jumped = T.copy()
+    jumped[:2, 3] += [0.16, 0.12]  # far beyond the region: the board's corners leave it
+    far = keypoint_corners(jumped, CAMERA, BOARD)
+    shapes.clear()
+    np.testing.assert_allclose(detect_corners(image, BOARD, near=far), alone, atol=2e-3)
+    assert len(shapes) == 2 and shapes[1] == (CAMERA.height, CAMERA.width)
+    shapes.clear()
+    assert detect_corners(np.full_like(image, 200), BOARD, near=near) is None
+    assert len(shapes) == 2
+    for outside in ([5000.0, 0.0], [-5000.0, -5000.0], [0.0, 1500.0]):  # no region: whole image
+        np.testing.assert_allclose(detect_corners(image, BOARD, near=near + outside), alone)
+    with pytest.raises(ValueError, match="near"):
+        detect_corners(image, BOARD, near=near[:-1])
+    with pytest.raises(ValueError, match="near"):
+        detect_corners(image, BOARD, near=np.full_like(near, np.nan))
+
+
 @pytest.mark.parametrize(
     "bad",
     [

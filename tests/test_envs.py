@@ -65,3 +65,12 @@ def test_contract(env_id):
         env.step(np.zeros(env.action_space.shape[0] + 1, np.float32))
     env.close()
     env.close()
+
+
+@pytest.mark.parametrize("env_id", vsenvs.ENV_IDS)
+@pytest.mark.parametrize("name", ["plant", "sim", "frame_ok", "no_such_kwarg"])
+def test_an_unknown_kwarg_is_a_type_error_naming_it(env_id, name):
+    """Even a kwarg named like an argument the task passes to the template (``plant``,
+    ``sim``, ``frame_ok``) is unknown to the user-facing constructor."""
+    with pytest.raises(TypeError, match=f"unknown kwargs \\['{name}'\\]"):
+        gym.make(env_id, **{name: 1})

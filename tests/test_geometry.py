@@ -49,6 +49,26 @@ def test_exponentials_match_expm_and_logs_invert_them(scale):
         assert np.allclose(log_se3(exp_se3(nu)), nu, atol=1e-9 if scale > 3 else 1e-12)
 
 
+@pytest.mark.parametrize("angle", [0.0, 1e-12, 1e-8, 1e-6, 1e-4, 0.3, 2.0, np.pi - 1e-8, np.pi])
+def test_the_closed_forms_equal_scipy_at_every_angle_and_batched(angle):
+    """The float closed forms (Rodrigues, Shepperd's quaternion) equal scipy's ``Rotation`` to
+    rounding, from the identity to a half turn (where ``u`` and ``-u`` are the same rotation),
+    and stacked inputs take scipy's batched path with the same result."""
+    axes = RNG.normal(size=(50, 3))
+    phis = angle * axes / np.linalg.norm(axes, axis=1, keepdims=True)
+    matrices = Rotation.from_rotvec(phis).as_matrix()
+    for phi, R in zip(phis, matrices, strict=True):
+        np.testing.assert_allclose(exp_so3(phi), R, atol=1e-15)
+        log = log_so3(R)
+        if angle > np.pi - 1e-6 and log @ phi < 0:
+            log = -log
+        # within 1e-8 of a half turn the axis is ill-conditioned in R (rounding / (pi - angle))
+        np.testing.assert_allclose(log, phi, atol=1e-7 if np.pi - 1e-6 < angle < np.pi else 1e-15)
+    np.testing.assert_allclose(exp_so3(phis), matrices, atol=1e-15)
+    np.testing.assert_allclose(exp_so3(phis)[7], exp_so3(phis[7]), atol=1e-15)
+    np.testing.assert_allclose(np.linalg.norm(log_so3(matrices), axis=1), angle, atol=1e-7)
+
+
 def test_pose_and_inverse():
     rng = np.random.default_rng(1)
     for _ in range(10):

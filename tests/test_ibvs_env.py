@@ -94,6 +94,24 @@ def test_seeded_rollouts_are_identical_and_seeds_differ(robot):
     assert not np.allclose(trace(1), trace(2))
 
 
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("robot", ["ideal", "iiwa7"])
+def test_the_error_is_that_of_the_current_true_features(env_id, robot):
+    """The true features computed once per step (for the sensor and the error) are those of
+    the poses after the step: the camera moved and, in tracking, the object too."""
+    env = gym.make(env_id, robot=robot, depth_noise=0.0)
+    base = env.unwrapped
+    obs, info = env.reset(seed=3)
+    rng = np.random.default_rng(3)
+    for _ in range(15):
+        s = base.true_features()
+        np.testing.assert_array_equal(info["error_true"], (s - base.target_features).ravel())
+        np.testing.assert_array_equal(obs["features"], s.ravel().astype(np.float32))
+        obs, _, terminated, _, info = env.step(rng.uniform(-0.3, 0.3, 6).astype(np.float32))
+        if terminated:
+            break
+
+
 def test_async_vector_env_and_pickling():
     envs = gym.make_vec("vsenvs/IBVS3D-v0", num_envs=2, vectorization_mode="async", robot="ideal")
     obs, _ = envs.reset(seed=0)
@@ -244,6 +262,27 @@ def test_paper_landing_from_env():
 
 
 # -- 5. tracking ---------------------------------------------------------------------------------
+def test_human_like_motion_is_the_sum_of_its_cosine_segments():
+    """Against the script summed segment by segment, with scipy's rotation-vector map."""
+    from scipy.spatial.transform import Rotation
+
+    from vsenvs.envs.target_motion import _SCRIPT
+
+    centre, (a_t, a_r), speed = np.array([0.01, -0.02, 0.4]), (0.08, 0.3), 1.5
+    for t in np.linspace(0.0, 45.0 / speed, 301):
+        translation, rotation = np.zeros(3), np.zeros(3)
+        for start, duration, dp, dr in _SCRIPT:
+            x = min(max((t * speed - start) / duration, 0.0), 1.0)
+            phase = 0.5 * (1.0 - np.cos(np.pi * x))
+            translation += phase * a_t * np.array(dp)
+            rotation += phase * a_r * np.array(dr)
+        R = Rotation.from_rotvec(rotation).as_matrix()
+        M = human_like_motion(t, centre, (a_t, a_r), speed)
+        np.testing.assert_allclose(M[:3, :3], R, atol=1e-14)
+        np.testing.assert_allclose(M[:3, 3], centre - R @ centre + translation, atol=1e-14)
+        np.testing.assert_array_equal(M[3], [0, 0, 0, 1])
+
+
 @pytest.mark.parametrize("robot", ["ideal", "iiwa7"])
 def test_tracking_error_bounded_and_recovers(robot):
     infos = run("vsenvs/IBVS3DTracking-v0", robot=robot)

@@ -16,7 +16,7 @@ from stable_baselines3.common.monitor import Monitor
 
 import vsenvs
 from controllers import PBVSMFPT, PBVSGradient, nonsingularity
-from controllers.geometry import euler_xyz, inverse, log_so3, pose
+from controllers.geometry import euler_xyz, inverse, log_so3, pose, rot_xyz
 from vsenvs.envs import pbvs_arm
 from vsenvs.envs.pbvs_arm import (
     RPY_BOUNDS,
@@ -26,6 +26,7 @@ from vsenvs.envs.pbvs_arm import (
     PBVSArmTrackingEnv,
     hand_eye_transform,
 )
+from vsenvs.sensors import checkerboard
 
 IDS = ["vsenvs/PBVSArm-v0", "vsenvs/PBVSArmTracking-v0"]
 MFPT1 = (RPY_BOUNDS["RPY-a"], XYZ_BOUNDS["XYZ-a"])
@@ -376,3 +377,30 @@ def test_gradient_calibration_error_arguments_are_validated(kwargs, error):
     env = gym.make("vsenvs/PBVSArm-v0")
     with pytest.raises(error, match="hand_eye_error|seed"):
         PBVSGradient.from_env(env, **kwargs)
+
+
+def test_rendered_sensor_episodes_repeat_and_a_board_jump_is_found_again():
+    """The image search starts near the previous frame's corners: that state is reset with
+    the episode (same seed, same episode after another one), and a board that jumps out of
+    the search region is found by the whole-image search."""
+    env = gym.make("vsenvs/PBVSArm-v0", sensor="image", image_size=(640, 480))
+    base = env.unwrapped
+
+    def trace(seed):
+        out = [env.reset(seed=seed)[0]]
+        for action in np.linspace(-0.2, 0.2, 18).reshape(3, 6):
+            out.append(env.step(action.astype(np.float32))[0])
+        return np.concatenate(out)
+
+    first = trace(3)
+    assert not np.allclose(trace(4), first)
+    np.testing.assert_array_equal(trace(3), first)
+    # A 15 cm, 0.5 rad jump in the board plane: its corners leave the search region.
+    base.set_target_pose(base.T_world_board @ pose(rot_xyz([0.0, 0.0, 0.5]), [-0.15, 0.0, 0.0]))
+    near = base.board_camera._last
+    info = env.step(np.zeros(6, np.float32))[4]
+    x0, y0, x1, y1 = checkerboard._search_region(near, base.board, (480, 640))
+    u, v = base.board_camera._last.T
+    assert np.any((u < x0) | (u >= x1) | (v < y0) | (v >= y1)) and info["target_visible"]
+    np.testing.assert_allclose(info["error_measured"], info["error_true"], atol=2e-3)
+    env.close()

@@ -29,14 +29,6 @@ def test_a_control_period_that_would_hang_a_step_is_refused(env_id):
     env.close()
 
 
-@pytest.mark.parametrize("env_id", BOARD_IDS)
-@pytest.mark.parametrize("kwargs", [{"servo_dt": 1e-9}, {"servo_dt": 1e-4, "control_period": 2.0}])
-def test_a_servo_tick_that_would_hang_a_step_is_refused(env_id, kwargs):
-    """``servo_dt=1e-9`` ran 1.5e8 servo ticks per step; at most 10,000 ticks per step."""
-    with pytest.raises(ValueError, match="servo_dt"):
-        gym.make(env_id, **kwargs)
-
-
 NONSENSE = [
     ("vsenvs/CableRobot-v0", {"terminate_on_success": 1}, TypeError, "terminate_on_success"),
     ("vsenvs/IBVS3D-v0", {"terminate_on_success": "False"}, TypeError, "terminate_on_success"),
@@ -60,7 +52,6 @@ NONSENSE = [
     ("vsenvs/PBVSArm-v0", {"start_translation": math.nan}, ValueError, "start_translation"),
     ("vsenvs/CableRobot-v0", {"latency": 1e300}, ValueError, "latency"),  # was OverflowError
     ("vsenvs/IBVS3D-v0", {"control_period": 1e-300}, ValueError, "control_period"),
-    ("vsenvs/PBVSArm-v0", {"servo_dt": 1.5e8}, ValueError, "servo_dt"),  # ZeroDivisionError
     ("vsenvs/PBVSArm-v0", {"fovy_deg": 2.5}, ValueError, "fovy_deg"),  # RuntimeError at reset
 ]
 
@@ -233,8 +224,9 @@ def test_a_start_the_kwargs_make_impossible_is_named_at_reset(env_id, kwargs, se
         env.reset(seed=seed)
 
 
-def test_a_servo_call_shorter_than_a_billionth_of_a_tick_takes_one_tick():
-    """``ceil(duration / servo_dt - 1e-9)`` was 0 ticks: a ZeroDivisionError."""
+def test_a_servo_call_of_a_picosecond_moves_the_arm_by_next_to_nothing():
+    """With servo ticks, ``ceil(duration / servo_dt - 1e-9)`` was 0 ticks: a
+    ZeroDivisionError."""
     env = gym.make("vsenvs/PBVSArm-v0").unwrapped
     env.reset(seed=0)
     before = env.arm.site_pose("flange")

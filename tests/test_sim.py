@@ -130,6 +130,27 @@ def test_simulation_pickles_renders_again_and_closes_twice():
         sim.render("nope", 64, 48)
 
 
+def test_renderers_get_a_buffer_of_their_own_size_with_the_pixels_of_the_models():
+    """A renderer's offscreen buffer is its image size (faster), whatever the model asks for,
+    and the frame is the one a plain ``mujoco.Renderer`` makes in the model's buffer."""
+    sim = _camera_scene(np.eye(4), np.array([[0.1, -0.2, 0.9], [0.15, -0.25, 0.8]]))
+    sim.model.vis.global_.offwidth, sim.model.vis.global_.offheight = 400, 300
+    sim.forward()
+    small = sim.render("eye", 64, 48)
+    large = sim.render("eye", 640, 480)  # beyond the model's 400x300 buffer
+    assert (sim.model.vis.global_.offwidth, sim.model.vis.global_.offheight) == (400, 300)
+    assert sim._renderers[(64, 48)]._mjr_context.offWidth == 64
+    assert sim._renderers[(640, 480)]._mjr_context.offHeight == 480
+    reference = mujoco.Renderer(sim.model, height=48, width=64)  # in the 400x300 buffer
+    for flag in S._SENSOR_FLAGS_OFF:
+        reference.scene.flags[flag] = False
+    reference.update_scene(sim.data, camera="eye")
+    np.testing.assert_array_equal(small, reference.render())
+    assert large.shape == (480, 640, 3) and (large[..., 0] > 150).any()
+    reference.close()
+    sim.close()
+
+
 FORKED_AFTER_RENDERING = """
 import multiprocessing, mujoco
 from vsenvs import sim as S

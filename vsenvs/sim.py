@@ -11,7 +11,8 @@ the OpenCV frame ("cv": z forward, y down), ``R_cv = R_mj @ MJ_TO_CV`` (see
 a hand-eye transform ``H = T^f_c`` (000 §2.2) is used as is.
 
 Rendering: :meth:`Simulation.render` creates one ``mujoco.Renderer`` per image size on first
-use and reuses it; shadows, reflections and the skybox are off (sensor images need no
+use, with an offscreen buffer of that size (not the model's ``offwidth x offheight``), and
+reuses it; shadows, reflections and the skybox are off (sensor images need no
 photorealism and render faster). A :class:`Simulation` pickles: renderers are dropped and
 recreated on demand.
 
@@ -442,13 +443,20 @@ class Simulation:
         return self._renderers
 
     def _renderer(self, width: int, height: int) -> mujoco.Renderer:
+        """The renderer of this image size, made on first use with an offscreen buffer of
+        exactly that size. MuJoCo sizes the buffer from the model's ``offwidth x offheight``
+        when the context is made; a larger one gives the same pixels, slower (a 640x480 frame
+        takes about 1.3x as long in a 1280x1024 buffer with Mesa's llvmpipe)."""
         renderer = self._own_renderers().get((width, height))
         if renderer is None:
             _claim_gl()
             visual = self.model.vis.global_
-            visual.offwidth = max(int(visual.offwidth), width)
-            visual.offheight = max(int(visual.offheight), height)
-            renderer = mujoco.Renderer(self.model, height=height, width=width)
+            model_size = int(visual.offwidth), int(visual.offheight)
+            visual.offwidth, visual.offheight = width, height
+            try:
+                renderer = mujoco.Renderer(self.model, height=height, width=width)
+            finally:
+                visual.offwidth, visual.offheight = model_size
             for flag in _SENSOR_FLAGS_OFF:
                 renderer.scene.flags[flag] = False
             self._renderers[(width, height)] = renderer

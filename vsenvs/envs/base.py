@@ -89,7 +89,8 @@ def project(space: gym.Space, value: Any) -> Any:
     """
     if isinstance(space, gym.spaces.Dict):
         return {key: project(space[key], part) for key, part in value.items()}
-    return np.clip(value, space.low, space.high).astype(space.dtype, copy=False)
+    # np.minimum(np.maximum(...)) is np.clip without its Python-level dispatch (same values).
+    return np.minimum(np.maximum(value, space.low), space.high).astype(space.dtype, copy=False)
 
 
 def merge_info(info: dict[str, Any], part: dict[str, Any], who: str) -> dict[str, Any]:
@@ -117,6 +118,10 @@ class ServoEnv(gym.Env):
             ``"human"`` (a viewer window; needs a display).
         render_size: ``(width, height)`` of rendered scene frames (pixels).
         frame_ok: whether a frame's ``seen`` mask counts as a detection (default: all seen).
+
+    The first six are the task's (positional only); the rest are the user's kwargs the task
+    passes on. A kwarg no layer took, even one named like an internal argument (``plant``), is
+    a ``TypeError`` naming it.
     """
 
     metadata: dict[str, Any] = {
@@ -131,13 +136,21 @@ class ServoEnv(gym.Env):
         sensor: Callable[[np.random.Generator], Measurement],
         action_scale: np.ndarray,
         control_period: float,
+        frame_ok: Callable[[np.ndarray], bool] | None = None,
+        /,
+        *,
         latency: float = 0.0,
         dropout: float = 0.0,
         max_lost_frames: int = 3,
         render_mode: str | None = None,
         render_size: tuple[int, int] = (640, 480),
-        frame_ok: Callable[[np.ndarray], bool] | None = None,
+        **unknown: Any,
     ) -> None:
+        if unknown:  # a user's kwarg that no layer of the environment took
+            raise TypeError(
+                f"{type(self).__name__} got unknown kwargs {sorted(unknown)} (its kwargs are "
+                "the Arguments table of its docstring)"
+            )
         self.action_scale = validate.vector(
             "action_scale", action_scale, (None,), 0.0, low_open=True
         )
@@ -233,10 +246,10 @@ class ServoEnv(gym.Env):
             raise ValueError(f"action must be a real numeric array, got {action!r}")
         if a.shape != self.action_space.shape:
             raise ValueError(f"action has shape {a.shape}, expected {self.action_space.shape}")
-        if not np.all(np.isfinite(a)):
+        if not np.isfinite(a).all():
             raise ValueError(f"action contains NaN or inf: {a}")
-        clipped = np.clip(a, -1.0, 1.0)
-        return clipped, bool(np.any(clipped != a))
+        clipped = np.minimum(np.maximum(a, -1.0), 1.0)
+        return clipped, bool((clipped != a).any())
 
     def render(self) -> np.ndarray | None:
         """Scene-camera frame: RGB ``(H, W, 3)`` uint8 or metric depth ``(H, W)`` (m); in

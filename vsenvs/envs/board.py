@@ -36,7 +36,6 @@ from vsenvs.sim import (
 
 __all__ = [
     "CAMERA_MOUNTS",
-    "MAX_SERVO_TICKS",
     "BoardArmEnv",
     "hand_eye_transform",
     "mounting",
@@ -55,8 +54,6 @@ _BOARD_CENTER = np.array([0.75, 0.0, 0.002])  # board centre on the table, base 
 _CAMERA_HEIGHT = 0.5  # desired camera height above the board (m)
 _VISIBLE_MARGIN = 0.05  # start poses keep every corner this fraction of the image inside
 _MAX_START_DRAWS = 200
-#: Most servo ticks in one control period (``control_period / servo_dt``): bounds a step's work.
-MAX_SERVO_TICKS = 10_000
 
 
 def hand_eye_transform(x: float, y: float, z: float, alpha: float, beta: float, gamma: float):
@@ -82,8 +79,6 @@ class BoardArmEnv(ServoEnv):
 
     Args:
         servo_site: ``"flange"`` (the action is the flange twist) or ``"camera"``.
-        servo_dt: longest servo tick (s), in [1e-4, 1], with ``control_period / servo_dt`` at
-            most :data:`MAX_SERVO_TICKS`.
         hand_eye: the fixed ``H = T^f_c`` (4x4) or ``"random"`` (drawn by :meth:`_draw_hand_eye`).
     """
 
@@ -101,7 +96,6 @@ class BoardArmEnv(ServoEnv):
         noise_px: float = 0.3,
         start_translation: float = 0.2,
         start_rotation: float = 0.35,
-        servo_dt: float = 0.015,
         board_square: float = 0.04,
         intrinsics_error: float | np.ndarray = 0.0,
         **template: Any,
@@ -119,7 +113,7 @@ class BoardArmEnv(ServoEnv):
         self.board = Checkerboard(square=square, border=square)
         sim = _build_scene(self.board, fovy)
         self.camera = sim.camera_model(CAMERA, int(size[0]), int(size[1]))
-        self.arm = SerialArm(sim, _JOINTS, servo_dt=validate.real("servo_dt", servo_dt, 1e-4, 1.0))
+        self.arm = SerialArm(sim, _JOINTS)
         sensor = BoardCamera(
             sim,
             CAMERA,
@@ -140,13 +134,8 @@ class BoardArmEnv(ServoEnv):
             control_period,
             **template,
         )
-        if self.control_period / self.arm.servo_dt > MAX_SERVO_TICKS:
-            raise ValueError(
-                f"servo_dt must be at least control_period / {MAX_SERVO_TICKS} "
-                f"= {self.control_period / MAX_SERVO_TICKS:g} s (at most {MAX_SERVO_TICKS} servo "
-                f"ticks per step), got servo_dt={servo_dt!r} with control_period={control_period!r}"
-            )
         self._hand_eye_spec = hand_eye
+        self._goal_joints: dict[tuple[bytes, ...], np.ndarray | None] = {}
         self._T_link_flange = inverse(sim.body_pose("link6")) @ sim.site_pose("flange")
         self.T_world_board = self._initial_board_pose()
         T_world_cstar = pose(np.diag([1.0, -1.0, -1.0]), _BOARD_CENTER + [0, 0, _CAMERA_HEIGHT])
@@ -175,10 +164,11 @@ class BoardArmEnv(ServoEnv):
     def _start_episode(self, options: dict[str, Any] | None) -> dict[str, Any]:
         """Board on the table, the hand-eye mounting, a visible and reachable start at rest."""
         del options
+        self.board_camera.reset()
         self.set_target_pose(self._initial_board_pose())
         self.hand_eye = self._draw_hand_eye()
         self.sim.set_body_offset(CAMERA, self._T_link_flange @ self.hand_eye)
-        q_goal = self.arm.solve_ik("flange", self._flange_for(self.T_cstar_o), _HOME)
+        q_goal = self._goal_configuration()
         if q_goal is None:
             raise ValueError(
                 "the desired camera pose is out of the arm's reach with this hand_eye "
@@ -200,6 +190,17 @@ class BoardArmEnv(ServoEnv):
             )
         self.arm.set_configuration(q0)
         return SiteServo.at_rest()
+
+    def _goal_configuration(self) -> np.ndarray | None:
+        """Joints of the desired camera pose (the seed of the start's IK), solved once per
+        hand-eye mounting, board pose and desired pose: a fixed mounting solves it once."""
+        key = (self.hand_eye.tobytes(), self.T_world_board.tobytes(), self.T_cstar_o.tobytes())
+        if key not in self._goal_joints:
+            if len(self._goal_joints) > 64:  # a random mounting: keep the cache bounded
+                self._goal_joints.clear()
+            T_flange = self._flange_for(self.T_cstar_o)
+            self._goal_joints[key] = self.arm.solve_ik("flange", T_flange, _HOME)
+        return self._goal_joints[key]
 
     def _initial_board_pose(self) -> np.ndarray:
         """Board pose at the start of an episode: centred on the table, printed face up."""

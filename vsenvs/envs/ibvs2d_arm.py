@@ -42,7 +42,7 @@ class IBVS2DArmEnv(BoardArmEnv):
     ``Box(-1, 1, (6,), float32)``: the camera body twist ``nu = (v, w)`` in the current
     (OpenCV) camera frame, scaled by ``action_scale = (0.25, 0.25, 0.25 m/s, 0.5, 0.5, 0.5
     rad/s)`` and held for ``control_period``; the arm's Cartesian servo executes it at the
-    camera (differential IK, joint speed and position limits enforced).
+    camera (inverse kinematics of the end point, joint speed and position limits enforced).
 
     ## Observation Space
 
@@ -91,7 +91,6 @@ class IBVS2DArmEnv(BoardArmEnv):
     | ``fovy_deg`` | ``60.0`` | vertical field of view (deg) |
     | ``noise_px`` | ``0.3`` | keypoint noise (px) |
     | ``start_translation``, ``start_rotation`` | ``0.2, 0.35`` | initial error (m, rad) |
-    | ``servo_dt`` | ``0.015`` | longest servo tick (s) |
     | ``board_square`` | ``0.04`` | square = border width (m) |
     | ``intrinsics_error`` | ``0.0`` | relative error of (fx, fy, cx, cy) of the perception |
     | ``latency`` | ``0.0`` | measurement age (s), whole control periods |

@@ -10,6 +10,7 @@ object by a scripted human-like motion (002 §V-D).
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -159,13 +160,16 @@ class IBVS3DEnv(ServoEnv):
     ``e_M_true``, ``e_M``, ``visible`` (n,), ``target_visible`` (all seen), ``twist`` (the
     executed physical twist), ``velocity_limits`` (those the twist was judged against),
     ``saturated`` (the twist exceeded them), and on the iiwa ``servo_tracking_error`` (m, rad),
-    ``joint_speed`` (rad/s, last servo tick), ``joint_speed_scale`` (< 1: the servo had to slow
-    the joints), ``at_joint_limit``.
+    ``joint_speed`` (rad/s, the servo's constant joint rates over the period),
+    ``joint_speed_scale`` (< 1: the servo had to slow the joints), ``at_joint_limit``.
 
     ## Version History
 
     * v0: initial version.
     """
+
+    #: Whether :meth:`object_offset` changes with time (else the object is placed at reset only).
+    object_moves = False
 
     def __init__(
         self,
@@ -205,6 +209,8 @@ class IBVS3DEnv(ServoEnv):
             )
         self.initial_rotation_deg = initial_rotation_deg
         self.initial_axis = _axis(initial_axis)
+        axes = principal_axes(self.target_features)  # the undesired equilibria's, Eq. (27c)
+        self._named_axes = {"ra": axes[0], "rb": axes[1], "rab": axes[0] + axes[1]}
         if initial_translation is not None:
             initial_translation = validate.vector("initial_translation", initial_translation, (3,))
         self.initial_translation = initial_translation
@@ -233,7 +239,7 @@ class IBVS3DEnv(ServoEnv):
             radius=MARKER_RADIUS,
             depth_noise=depth_noise,
             check_visibility=check_visibility,
-            true_points=self.true_features,
+            true_points=self._current_features,
         )
         self.sensor, self.depth_noise = sensor, self.point_camera.depth_noise
         self.check_visibility = self.point_camera.check_visibility
@@ -244,8 +250,8 @@ class IBVS3DEnv(ServoEnv):
             self.point_camera,
             scale,
             control_period,
+            self._enough_points,
             max_lost_frames=max_lost_frames,
-            frame_ok=self._enough_points,
             **kwargs,
         )
         shape = (3 * n,)
@@ -257,13 +263,19 @@ class IBVS3DEnv(ServoEnv):
             }
         )
         self._object_pose = self.T_goal.copy()
+        self._world_points = transform_points(self._object_pose, self.target_features)
+        self._features = self.true_features()  # of this step: refreshed where poses change
+        self._target32 = self.target_features.ravel().astype(np.float32)
         self._time = 0.0
 
     # -- named quantities (docs/paper002.md §3.1) ----------------------------------------------
     def true_features(self) -> np.ndarray:
         """``s`` (n, 3): the true points in the current camera frame (m)."""
-        world = transform_points(self._object_pose, self.target_features)
-        return transform_points(inverse(self.plant.T_world_camera), world)
+        return transform_points(inverse(self.plant.T_world_camera), self._world_points)
+
+    def _current_features(self) -> np.ndarray:
+        """:meth:`true_features` of the current step (the sensor's truth), computed once."""
+        return self._features
 
     def object_offset(self, t: float) -> np.ndarray:
         """Object pose in the goal camera frame at episode time ``t`` (s): fixed here."""
@@ -289,28 +301,30 @@ class IBVS3DEnv(ServoEnv):
                 "initial_axis, initial_translation and target_features allow none"
             )
         self.sim.kinematics()
+        self._features = self.true_features()
         return {"initial_rotation": R0, "initial_translation": p0, **self.plant.at_rest()}
 
     def _initial_measurement(self) -> np.ndarray:
-        return self.true_features()  # a point never seen keeps its true position
+        return self._features  # a point never seen keeps its true position
 
     def _advance(self) -> dict[str, Any]:
         self._time += self.control_period
-        self._move_object()
+        if self.object_moves:
+            self._move_object()
         self.sim.kinematics()
+        self._features = self.true_features()
         return {}
 
     def _observe(self, reading: Reading) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        s, target = self.true_features(), self.target_features
-        n = self.n_points
-        e_true, e_meas = (s - target).ravel(), (reading.value - target).ravel()
-        e_M_true = float(np.linalg.norm(e_true) / np.sqrt(n))
+        target, root_n = self.target_features, math.sqrt(self.n_points)
+        e_true, e_meas = (self._features - target).ravel(), (reading.value - target).ravel()
+        e_M_true = math.sqrt(e_true.dot(e_true)) / root_n  # |e| / sqrt(n), as np.linalg.norm
         limits = self.plant.velocity_limits()
         observation = {
             "features": np.clip(reading.value.ravel(), -FEATURE_BOUND, FEATURE_BOUND).astype(
                 np.float32
             ),
-            "target": target.ravel().astype(np.float32),
+            "target": self._target32,
             "velocity_limits": np.array(limits, dtype=np.float32),
         }
         info = {
@@ -318,7 +332,7 @@ class IBVS3DEnv(ServoEnv):
             "error_true": e_true,
             "error_measured": e_meas,
             "e_M_true": e_M_true,
-            "e_M": float(np.linalg.norm(e_meas) / np.sqrt(n)),
+            "e_M": math.sqrt(e_meas.dot(e_meas)) / root_n,
             "visible": reading.seen.copy(),
         }
         return observation, info
@@ -343,9 +357,7 @@ class IBVS3DEnv(ServoEnv):
         theta = rng.uniform(5.0, 30.0) if theta is None else theta
         axis = self.initial_axis
         if isinstance(axis, str):
-            axes = principal_axes(self.target_features)
-            named = {"ra": axes[0], "rb": axes[1], "rab": axes[0] + axes[1]}
-            axis = rng.normal(size=3) if axis == "random" else named[axis]
+            axis = rng.normal(size=3) if axis == "random" else self._named_axes[axis]
         axis = axis / np.linalg.norm(axis)
         p0 = self.initial_translation
         if p0 is None:
@@ -355,10 +367,11 @@ class IBVS3DEnv(ServoEnv):
 
     def _move_object(self) -> None:
         self._object_pose = self.T_goal @ self.object_offset(self._time)
+        self._world_points = transform_points(self._object_pose, self.target_features)
         self.sim.set_mocap_pose(OBJECT, self._object_pose)
 
     def _enough_points(self, seen: np.ndarray) -> bool:
-        return int(np.sum(seen)) >= self.min_visible_points
+        return int(seen.sum()) >= self.min_visible_points
 
     def _all_in_view(self) -> bool:
         return bool(np.all(self.point_camera.in_view(self.true_features())))
@@ -388,6 +401,8 @@ class IBVS3DTrackingEnv(IBVS3DEnv):
 
     * v0: initial version.
     """
+
+    object_moves = True
 
     def __init__(
         self,

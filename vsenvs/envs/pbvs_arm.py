@@ -79,8 +79,9 @@ class PBVSArmEnv(BoardArmEnv):
     ``action_scale = (0.25, 0.25, 0.25 m/s, 0.5, 0.5, 0.5 rad/s)``. It is held for
     ``control_period`` (default 0.15 s, the paper's loop): the commanded flange displacement
     is ``D = [exp(tau [w_f]x), tau v_f]`` (docs/paper000.md §1.4, 000 Procedure 2 step 4, "u := u +
-    tau v"), executed by the arm's Cartesian servo (differential IK, joint speed limits 120 deg/s
-    and 180 deg/s enforced). Components outside [-1, 1] are clipped (``info["action_clipped"]``).
+    tau v"), executed by the arm's Cartesian servo (inverse kinematics of the end point, joints
+    moved at constant rate, joint speed limits 120 deg/s and 180 deg/s enforced). Components
+    outside [-1, 1] are clipped (``info["action_clipped"]``).
 
     | index | 0-2 | 3-5 |
     | --- | --- | --- |
@@ -144,7 +145,6 @@ class PBVSArmEnv(BoardArmEnv):
     | ``fovy_deg`` | ``60.0`` | vertical field of view (deg) |
     | ``noise_px`` | ``0.3`` | keypoint noise (px) |
     | ``start_translation``, ``start_rotation`` | ``0.2, 0.35`` | initial error (m, rad) |
-    | ``servo_dt`` | ``0.015`` | longest servo tick (s): 10 IK ticks per 0.15 s period |
     | ``board_square`` | ``0.04`` | square = border width (m): a 0.48 x 0.36 m board |
     | ``intrinsics_error`` | ``0.0`` | relative error of (fx, fy, cx, cy) of the PnP camera model |
     | ``latency`` | ``0.0`` | measurement age (s), whole control periods |
@@ -170,8 +170,9 @@ class PBVSArmEnv(BoardArmEnv):
 
     Sensors: ``"keypoints"`` projects the corners from the true pose, adds Gaussian noise of
     ``noise_px``, rounds and clips them to the image; ``"image"`` renders the camera frame and
-    finds the corners with ``findChessboardCorners`` + ``cornerSubPix``; both then run
-    ``solvePnP`` (:mod:`vsenvs.sensors.checkerboard`). A corner outside the image or behind the
+    finds the corners with ``findChessboardCorners`` (first around the previous frame's
+    corners, then in the whole image) + ``cornerSubPix``; both then run SQPnP
+    (:mod:`vsenvs.sensors.checkerboard`). A corner outside the image or behind the
     camera means "not detected". ``hand_eye`` pose vectors are in m and rad, ``R = R_x(gamma)
     R_y(beta) R_z(alpha)`` (docs/paper000.md §1.2); ``"random"`` draws each episode in
     ``hand_eye_bounds`` (the bounds ``PBVSMFPT.from_env`` reads); a fixed ``H`` outside the bounds

@@ -25,12 +25,11 @@ def human_like_motion(
     pair returns to the start, so the offsets add exactly. The script ends at ``43/speed`` s.
     """
     a_t, a_r = amplitude
-    translation, rotation = np.zeros(3), np.zeros(3)
-    for start, duration, dp, dr in _SCRIPT:
-        x = np.clip((t * speed - start) / duration, 0.0, 1.0)
-        phase = 0.5 * (1.0 - np.cos(np.pi * x))
-        translation += phase * a_t * np.asarray(dp, float)
-        rotation += phase * a_r * np.asarray(dr, float)
+    x = np.clip((t * speed - _STARTS) / _DURATIONS, 0.0, 1.0)
+    phase = 0.5 * (1.0 - np.cos(np.pi * x))
+    # Each offset sums its segments' terms: a column of _MOVES or _TURNS holds at most one +1
+    # and one -1, so every product is exact and the sum does not depend on its order.
+    translation, rotation = (phase * a_t) @ _MOVES, (phase * a_r) @ _TURNS
     R = exp_so3(rotation)
     return pose(R, centre - R @ centre + translation)
 
@@ -48,3 +47,5 @@ _SCRIPT = (
     (36.0, 5.0, (0, 0, 0), (0, 0, 1)),
     (42.0, 0.8, (0, 0, 0), (0, 0, -1)),
 )
+_STARTS, _DURATIONS = (np.array([row[k] for row in _SCRIPT], float) for k in (0, 1))
+_MOVES, _TURNS = (np.array([row[k] for row in _SCRIPT], float) for k in (2, 3))

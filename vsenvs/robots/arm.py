@@ -1,17 +1,22 @@
 """A serial arm built from DH parameters, driven by a Cartesian servo (000 §2.2, 002 Eq. (76)).
 
-The arm is kinematic: its joints follow the joint rates the servo computes, integrated at the
-servo rate, with joint position and speed limits enforced; it is never teleported during an
-episode. A commanded body twist ``nu = (v, w)`` of a site, held for ``duration``, defines the
-target displacement of the site in its initial frame (docs/paper000.md §1.4)
+The arm is kinematic: its joints move between the configurations the servo solves for, with
+joint position and speed limits enforced; it is never teleported during an episode. A commanded
+body twist ``nu = (v, w)`` of a site, held for ``duration``, defines the target displacement of
+the site in its initial frame (docs/paper000.md §1.4)
 
-    D(s) = [exp(s * duration * [w]x), s * duration * v],   s in [0, 1],
+    D(s) = [exp(s * duration * [w]x), s * duration * v],   s in [0, 1].
 
-and every servo tick moves the joints towards the next waypoint ``T_0 D(s_k)`` by differential
-IK on the site Jacobian, ``q_dot = rate_map(J, nu_k)`` (default ``J^+ nu_k``, 002 Eq. (76)).
-If a joint would exceed its speed limit, ``q_dot`` is scaled down uniformly (the Cartesian
-direction is kept); a joint reaching its position limit stops the whole arm at the limit.
-What the servo achieved against what was commanded is returned as a :class:`ServoReport`.
+Each call solves the inverse kinematics of the end point ``T_0 D(1)`` by Newton's method on the
+site Jacobian from the current joints, ``dq = rate_map(J, e)`` (default ``J^+ e``, 002 Eq. (76),
+with ``e`` the remaining body motion), to 1e-11 m / rad, and moves the joints along the straight
+line to it at constant rate: the joint speed and position limits then hold exactly over the
+whole period, and the site lands on the commanded pose (the sampled loops of the papers only see
+the poses at the samples). If the line would exceed a joint's speed limit, the site is sent
+instead to the farthest point ``T_0 D(s)`` of the commanded path the limits allow (the Cartesian
+direction is kept); a joint that would cross its position limit stops the whole arm, on the
+line, at that limit. What the servo achieved against what was commanded is returned as a
+:class:`ServoReport`.
 
 The MJCF assets (``assets/ur10e.xml``, ``assets/iiwa7.xml``) chain one body per DH row,
 ``T^base_flange = prod_i Rz(q_i) Tz(d_i) Tx(a_i) Rx(alpha_i)`` (standard DH), with the joint
@@ -41,6 +46,9 @@ __all__ = [
 ]
 
 _IDENTITY_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
+_NEWTON_STEPS = 8  # Newton steps of one inverse-kinematics solve (2-3 for a control period)
+_NEWTON_TOLERANCE = 1e-11  # m / rad: the solve stops below this remaining body motion
+_PATH_SEARCHES = 8  # solves along the path when its end is beyond the speed limits (2-5 used)
 RateMap = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
@@ -92,9 +100,12 @@ def pseudo_inverse_rates(J: np.ndarray, nu: np.ndarray) -> np.ndarray:
     """Joint rates ``q_dot = J^+ nu`` (rad/s) for the body twist ``nu`` (m/s, rad/s), 002 Eq. (76).
 
     ``J`` is (6, n) with n >= 6; for full row rank ``J^+ nu = J^T (J J^T)^{-1} nu`` (a 6x6
-    solve, several times faster than an SVD); a singular ``J`` falls back to the SVD.
+    solve, several times faster than an SVD; ``J^{-1} nu`` when ``n = 6``); a singular ``J``
+    falls back to the SVD.
     """
     try:
+        if J.shape[1] == 6:
+            return np.linalg.solve(J, nu)
         return J.T @ np.linalg.solve(J @ J.T, nu)
     except np.linalg.LinAlgError:
         return np.linalg.pinv(J) @ nu
@@ -126,9 +137,6 @@ class SerialArm:
     Args:
         sim: the simulation holding the arm (built from an arm asset plus scene).
         joints: the arm's hinge joint names, base to tip.
-        servo_dt: longest servo tick (s); a servo call of ``duration`` uses
-            ``max(1, ceil(duration / servo_dt))`` equal ticks (the UR servo holds a target
-            8 ms; at least one however short the call).
         speed_limits: joint speed limits (rad/s); default: the model's custom numeric
             ``joint_speed_limits``.
         rate_map: twist -> joint rates, ``rate_map(J, nu) -> q_dot`` with ``J`` the (6, n)
@@ -139,12 +147,9 @@ class SerialArm:
         self,
         sim: Simulation,
         joints: Sequence[str],
-        servo_dt: float = 0.008,
         speed_limits: np.ndarray | None = None,
         rate_map: RateMap = pseudo_inverse_rates,
     ) -> None:
-        if not servo_dt > 0:
-            raise ValueError(f"servo_dt must be positive, got {servo_dt}")
         self.sim = sim
         model = sim.model
         ids = [sim.name_id(mujoco.mjtObj.mjOBJ_JOINT, name) for name in joints]
@@ -159,13 +164,11 @@ class SerialArm:
         self.speed_limits = np.asarray(speed_limits, dtype=float).copy()
         if self.speed_limits.shape != (len(ids),) or not np.all(self.speed_limits > 0):
             raise ValueError(f"need {len(ids)} positive speed limits, got {speed_limits}")
-        self.servo_dt = float(servo_dt)
         self.rate_map = rate_map
         self._lower, self._upper = self.joint_limits[:, 0].copy(), self.joint_limits[:, 1].copy()
-        # Per-tick buffers (no views kept: a pickled copy would not share their memory).
+        # Buffers of the Newton steps (no views kept: a pickled copy would not share them).
         self._jac = np.zeros((6, model.nv))
-        self._nu, self._quat = np.empty(6), np.empty(4)
-        self._qdot_last = np.zeros(len(ids))
+        self._quat = np.empty(4)
         self._site_ids: dict[str, int] = {}
 
     @property
@@ -180,7 +183,7 @@ class SerialArm:
 
     @property
     def qdot(self) -> np.ndarray:
-        """Joint rates of the last servo tick (rad/s)."""
+        """Joint rates of the last servo call (rad/s), constant over its period."""
         return self.sim.data.qvel[self._dof].copy()
 
     def set_configuration(self, q: np.ndarray) -> None:
@@ -214,34 +217,40 @@ class SerialArm:
             raise ValueError(f"twist must be a finite (6,) vector, got {twist!r}")
         if not duration > 0:
             raise ValueError(f"duration must be positive, got {duration}")
-        n_ticks = max(1, int(np.ceil(duration / self.servo_dt - 1e-9)))
-        dt = duration / n_ticks
         i = self._site_id(site)
         T0 = self.site_pose(site)
-        quat0, goal_quat = _quat(T0[:3, :3]), np.empty(4)
-        p0, R0, v, w = T0[:3, 3], T0[:3, :3], twist[:3], twist[3:]
-        # No tick can reach a position limit when every joint is farther from it than its
-        # speed limit allows in ``duration`` (then the per-tick check is skipped: same result).
-        q = self.sim.data.qpos[self._qpos]
-        travel = self.speed_limits * (duration * (1.0 + 1e-6))
-        far = bool(np.all(q - self._lower > travel) and np.all(self._upper - q > travel))
-        scale_min, hit = 1.0, False
-        for k in range(1, n_ticks + 1):
-            s = duration * k / n_ticks
-            goal_quat[:] = quat0
-            mujoco.mju_quatIntegrate(goal_quat, w, s)
-            scale, limited = self._tick(i, p0 + R0 @ (s * v), goal_quat, dt, not far)
-            if scale < scale_min:
-                scale_min = scale
-            hit = hit or limited
-        self.sim.data.qvel[self._dof] = self._qdot_last
+        q0 = self.sim.data.qpos[self._qpos].copy()
         commanded = _displacement(twist, duration)
+        budget = self.speed_limits * duration
+        fraction, scale = 1.0, 1.0
+        step = self._newton(i, T0 @ commanded, q0, duration, duration * twist)
+        peak = float(np.max(np.abs(step) / budget))
+        if peak > 1.0:  # the farthest point D(s) of the path at the speed limits: peak(s) = 1
+            for _ in range(_PATH_SEARCHES):
+                fraction /= peak
+                goal = T0 @ _displacement(twist, fraction * duration)
+                step = self._newton(i, goal, q0, duration, None)
+                peak = float(np.max(np.abs(step) / budget))
+                if abs(peak - 1.0) < _NEWTON_TOLERANCE:
+                    break
+        if peak > 1.0:  # not settled in _PATH_SEARCHES: the straight line, slowed uniformly
+            step, scale = step / peak, 1.0 / peak
+        lo, hi = self._lower - q0, self._upper - q0
+        hit = bool((step < lo).any() or (step > hi).any())
+        if hit:  # stop on the line at the first position limit
+            safe = np.where(step == 0.0, 1.0, step)
+            bound = np.where(step < 0.0, lo / safe, np.where(step > 0.0, hi / safe, np.inf))
+            cut = max(float(bound.min()), 0.0)
+            step, scale = step * cut, scale * cut
+        self.sim.data.qpos[self._qpos] = q0 + step
+        self.sim.data.qvel[self._dof] = step / duration
+        self.sim.kinematics(duration)
         achieved = inverse(T0) @ self.site_pose(site)
         residual = inverse(commanded) @ achieved
         rotation = np.zeros(3)
         mujoco.mju_subQuat(rotation, _quat(residual[:3, :3]), _IDENTITY_QUAT)
         error = np.array([np.linalg.norm(residual[:3, 3]), np.linalg.norm(rotation)])
-        return ServoReport(commanded, achieved, error, scale_min, hit)
+        return ServoReport(commanded, achieved, error, fraction * scale, hit)
 
     def solve_ik(
         self, site: str, T_world_site: np.ndarray, q0: np.ndarray, iterations: int = 200
@@ -249,54 +258,55 @@ class SerialArm:
         """Joint positions placing ``site`` at ``T_world_site`` (Newton on the site Jacobian from
         ``q0``), or None if none within the limits was found to 1e-9 m / rad. The arm is left
         at the solution (or where the search stopped): call it during resets only."""
-        q = np.asarray(q0, dtype=float).copy()
+        self.set_configuration(q0)  # validates q0; every later q is clipped into the limits
+        q, i = self.q, self._site_id(site)
         for _ in range(iterations):
-            self.set_configuration(q)
-            error = _body_error(self.site_pose(site), T_world_site)
+            error = _body_error(self.sim.site_pose(site), T_world_site)
             if np.max(np.abs(error)) < 1e-9:
                 return q
-            step = np.linalg.lstsq(self.site_jacobian(site), error, rcond=None)[0]
+            R = self.sim.data.site_xmat[i].reshape(3, 3)
+            step = np.linalg.lstsq(self._body_jacobian(i, R), error, rcond=None)[0]
             peak = np.max(np.abs(step))
-            q = np.clip(q + step * min(1.0, 0.5 / peak), *self.joint_limits.T)
+            q = np.clip(q + step * min(1.0, 0.5 / peak), self._lower, self._upper)
+            self.sim.data.qpos[self._qpos] = q
+            self.sim.kinematics()
         return None
 
-    def _tick(
-        self,
-        site: int,
-        goal_position: np.ndarray,
-        goal_quat: np.ndarray,
-        dt: float,
-        check_limits: bool,
-    ) -> tuple[float, bool]:
-        """One tick towards the site pose ``(goal_position, goal_quat)`` (m, (w, x, y, z)).
+    def _newton(
+        self, site: int, goal: np.ndarray, q0: np.ndarray, duration: float, first: np.ndarray | None
+    ) -> np.ndarray:
+        """Joint step ``q - q0`` placing ``site`` at ``goal`` (world pose): Newton's method on
+        the site Jacobian from ``q0``, at most :data:`_NEWTON_STEPS` steps, to 1e-11 m / rad.
 
-        Returns the applied speed scale and whether a position limit was reached (checked only
-        with ``check_limits``). The joint rates applied are kept for ``qvel``.
+        ``first`` is the body motion from the pose at ``q0`` to ``goal`` when it is known
+        (``duration * twist`` for the commanded end point); the arm must be at ``q0`` then.
+        The arm is left at the solution; the caller moves it to its final joints.
         """
-        data, nu, quat = self.sim.data, self._nu, self._quat
-        xmat = data.site_xmat[site]
-        R = xmat.reshape(3, 3)
-        mujoco.mju_mat2Quat(quat, xmat)
-        mujoco.mju_subQuat(nu[3:], goal_quat, quat)
-        nu[:3] = R.T @ (goal_position - data.site_xpos[site])
-        qdot = self.rate_map(self._body_jacobian(site, R), nu / dt)
-        peak = (np.abs(qdot) / self.speed_limits).max()
-        scale = 1.0 / peak if peak > 1.0 else 1.0
-        q = data.qpos[self._qpos]
-        step = qdot * (scale * dt)
-        limited = False
-        if check_limits:
-            lo, hi = self._lower - q, self._upper - q
-            limited = bool((step < lo).any() or (step > hi).any())
-        if limited:
-            safe = np.where(step == 0.0, 1.0, step)
-            bound = np.where(step < 0.0, lo / safe, np.where(step > 0.0, hi / safe, np.inf))
-            fraction = max(float(bound.min()), 0.0)
-            scale, step = scale * fraction, step * fraction
-        data.qpos[self._qpos] = q + step
-        self._qdot_last = step / dt
-        self.sim.kinematics(dt)
-        return scale, limited
+        data = self.sim.data
+        if first is None:
+            data.qpos[self._qpos] = q0
+            self.sim.kinematics()
+            first = self._body_error(site, goal)
+        error, step = first, np.zeros_like(q0)
+        for _ in range(_NEWTON_STEPS):
+            if np.max(np.abs(error)) < _NEWTON_TOLERANCE:
+                break
+            R = data.site_xmat[site].reshape(3, 3)
+            step += self.rate_map(self._body_jacobian(site, R), error / duration) * duration
+            data.qpos[self._qpos] = q0 + step
+            self.sim.kinematics()
+            error = self._body_error(site, goal)
+        return step
+
+    def _body_error(self, site: int, goal: np.ndarray) -> np.ndarray:
+        """Body motion ``(R^T (p* - p), log(R^T R*))`` from the site's pose to ``goal``."""
+        data, quat, goal_quat = self.sim.data, self._quat, np.empty(4)
+        mujoco.mju_mat2Quat(quat, data.site_xmat[site])
+        mujoco.mju_mat2Quat(goal_quat, np.ascontiguousarray(goal[:3, :3]).ravel())
+        error = np.empty(6)
+        mujoco.mju_subQuat(error[3:], goal_quat, quat)
+        error[:3] = data.site_xmat[site].reshape(3, 3).T @ (goal[:3, 3] - data.site_xpos[site])
+        return error
 
     def _body_jacobian(self, site: int, R: np.ndarray) -> np.ndarray:
         """(6, n) body Jacobian of site index ``site`` whose world orientation is ``R``."""

@@ -15,6 +15,7 @@ and the validity checks :func:`check_motor_frame`, :func:`edge_distances`, :func
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import mujoco
@@ -74,10 +75,11 @@ def position(lengths: np.ndarray, motors: np.ndarray) -> np.ndarray:
     """
     l, M = _point(lengths, "lengths"), _motors(motors)
     _require(M, "equal heights z_A = z_B = z_C")
-    xy, radicand = _trilaterate(l, M)
+    frame = _Triangle(M)
+    x, y, radicand = frame.trilaterate(l)
     if radicand < 0.0:
         raise ValueError(f"lengths {l} are not realisable: the three spheres do not meet")
-    return np.array([xy[0], xy[1], M[0, 2] - np.sqrt(radicand)])
+    return np.array(frame.below(x, y, radicand))
 
 
 def realisable(lengths: np.ndarray, motors: np.ndarray) -> bool:
@@ -85,7 +87,7 @@ def realisable(lengths: np.ndarray, motors: np.ndarray) -> bool:
     §2.1)."""
     l, M = _point(lengths, "lengths"), _motors(motors)
     _require(M, "equal heights z_A = z_B = z_C")
-    return bool(np.all(l > 0.0) and _trilaterate(l, M)[1] >= 0.0)
+    return bool(np.all(l > 0.0) and _Triangle(M).trilaterate(l)[2] >= 0.0)
 
 
 def jacobian(p: np.ndarray, motors: np.ndarray) -> np.ndarray:
@@ -157,14 +159,7 @@ def edge_distances(p: np.ndarray, motors: np.ndarray) -> np.ndarray:
     ``i`` (so a negative entry 0 means beyond edge BC, where ``J_31`` flips, docs/paper001.md §2.3).
     """
     p, M = _point(p, "p"), _motors(motors)
-    q, V = p[:2], M[:, :2]
-    out = np.empty(3)
-    for i in range(3):
-        a, b, opposite = V[(i + 1) % 3], V[(i + 2) % 3], V[i]
-        edge = b - a
-        side = np.sign(_wedge(edge, opposite - a))
-        out[i] = side * _wedge(edge, q - a) / np.linalg.norm(edge)
-    return out
+    return np.array(_Triangle(M).edge_distances(p[0], p[1]))
 
 
 class RegionExit(NamedTuple):
@@ -189,18 +184,7 @@ def region_exit(p: np.ndarray, motors: np.ndarray, margin: float = 0.0) -> Regio
     :func:`tensions`); beyond an edge the cable of the opposite motor would have to push.
     """
     p, M = _point(p, "p"), _motors(motors)
-    if not p[2] < M[:, 2].min():
-        reason = f"above the motors (z = {p[2]:.4f} m >= z_m = {M[:, 2].min():.4f} m)"
-        return RegionExit(reason, "above the motors", "")
-    d = edge_distances(p, M)
-    if not np.all(d > margin):
-        i = int(np.argmin(d))
-        reason = (
-            f"projection not inside the triangle ({d.min():.4f} m from edge {EDGES[i]}, "
-            f"margin {margin} m)"
-        )
-        return RegionExit(reason, EDGES[i], CABLES[i])
-    return None
+    return _Triangle(M).region_exit(p[0], p[1], p[2], margin)
 
 
 def region_violation(p: np.ndarray, motors: np.ndarray, margin: float = 0.0) -> str | None:
@@ -366,7 +350,7 @@ class CableRobot:
         self.sim, self.motor_speed_limit = sim, float(motor_speed_limit)
         self.motor_steps_per_rev = motor_steps_per_rev
         model, obj = sim.model, mujoco.mjtObj
-        self._cables = [sim.name_id(obj.mjOBJ_TENDON, c) for c in _CABLES]
+        self._cables = np.array([sim.name_id(obj.mjOBJ_TENDON, c) for c in _CABLES])
         self._sites = [sim.name_id(obj.mjOBJ_SITE, s) for s in _MOTOR_SITES]
         self._pillars = [sim.name_id(obj.mjOBJ_GEOM, g) for g in _PILLARS]
         self._ball = sim.name_id(obj.mjOBJ_GEOM, "ball")
@@ -378,6 +362,7 @@ class CableRobot:
         #: Sum of the commanded angle increments since the reset (rad); = ``motor_angles`` for
         #: ideal motors.
         self.commanded_angles = np.zeros(3)
+        self._triangle = _Triangle(self.motors)  # the region checks of the current motors
 
     # -- named accessors -------------------------------------------------------------------
     @property
@@ -420,20 +405,21 @@ class CableRobot:
         moment while the ball catches up with fast unwinding is dynamics, reported in
         ``info["slack"]``, not an exit.)
         """
-        motors, l = self.motors, self.unwound_lengths
-        exit_ = region_exit(self.ball_position, motors)
+        triangle, l = self._triangle, self.unwound_lengths
+        exit_ = triangle.region_exit(*self.ball_position.tolist(), 0.0)
         if exit_ is not None:
             return exit_._replace(reason=f"ball {exit_.reason}")
         trilateration = None
-        if realisable(l, motors):
-            trilateration = region_exit(position(l, motors), motors)
+        x, y, radicand = triangle.trilaterate(l)
+        if (l > 0.0).all() and radicand >= 0.0:  # realisable
+            trilateration = triangle.region_exit(*triangle.below(x, y, radicand), 0.0)
             if trilateration is None:
                 return None
             reason = "commanded lengths need a slack cable: their trilateration is "
             reason += trilateration.reason
         else:
             reason = "commanded lengths are not realisable: a cable is slack"
-        rest = rest_position(l, motors)
+        rest = rest_position(l, triangle.M)
         if rest is None:
             reason = "commanded lengths are not realisable: the cables are too short to meet"
             return RegionExit(reason, "", "")
@@ -453,6 +439,7 @@ class CableRobot:
         model.site_pos[self._sites] = M
         model.geom_pos[self._pillars] = np.column_stack([M[:, :2], M[:, 2] / 2])
         model.geom_size[self._pillars, 1] = M[:, 2] / 2
+        self._triangle = _Triangle(M.copy())
 
     def reset(self, p: np.ndarray, settle_time: float = 0.2) -> None:
         """Place the ball at rest at ``p`` (m) with taut cables of length ``||p - M_i||``.
@@ -470,7 +457,7 @@ class CableRobot:
     def act(self, omega: np.ndarray, duration: float) -> dict:
         """:meth:`command`, reporting ``saturated``: a motor commanded at its top speed."""
         self.command(omega, duration)
-        return {"saturated": bool(np.any(np.abs(omega) >= self.motor_speed_limit))}
+        return {"saturated": bool(np.abs(omega).max() >= self.motor_speed_limit)}
 
     def command(self, omega: np.ndarray, duration: float) -> None:
         """Turn the motors at ``omega`` (3,) (rad/s) for ``duration`` (s): ``l' = r omega``.
@@ -479,24 +466,24 @@ class CableRobot:
         sources; their own dynamics is not modelled). Stepper motors ramp to the length of the
         step nearest the commanded angle instead (``motor_steps_per_rev``).
         """
-        model, dt = self.sim.model, self.sim.timestep
+        model, data, dt = self.sim.model, self.sim.data, self.sim.timestep
         omega = np.asarray(omega, dtype=float)
-        start = self.unwound_lengths
+        upper = model.tendon_range[:, 1]  # a view: the cables' length limits
+        start = upper[self._cables]
         n = max(1, int(round(duration / dt)))
+        ticks = np.arange(1, n + 1)
         self.commanded_angles = self.commanded_angles + omega * n * dt
         if self.motor_steps_per_rev is None:
-            rate = self.radii * omega
-            ramp = [start + rate * (k * dt) for k in range(1, n + 1)]
+            ramp = start + np.multiply.outer(ticks * dt, self.radii * omega)
             self.motor_angles = self.motor_angles + omega * n * dt
         else:
             step = 2.0 * np.pi / self.motor_steps_per_rev
             angles = np.round(self.commanded_angles / step) * step
-            change = self.radii * (angles - self.motor_angles)
-            ramp = [start + change * (k / n) for k in range(1, n + 1)]
+            ramp = start + np.multiply.outer(ticks / n, self.radii * (angles - self.motor_angles))
             self.motor_angles = angles
         for lengths_k in ramp:
-            model.tendon_range[self._cables, 1] = lengths_k
-            self.sim.step()
+            upper[self._cables] = lengths_k
+            mujoco.mj_step(model, data)
 
 
 def random_motors(rng: np.random.Generator) -> np.ndarray:
@@ -536,16 +523,78 @@ def _require(M: np.ndarray, *names: str) -> None:
             raise ValueError(f"motors break the frame assumption {name}: A, B, C = {M}")
 
 
-def _trilaterate(l: np.ndarray, M: np.ndarray) -> tuple[np.ndarray, float]:
-    """``(x, y)`` of the sphere intersection and ``(z_m - z)^2`` (negative: no intersection)."""
-    A, B, C = M
-    K = 2.0 * np.array([A[:2] - B[:2], A[:2] - C[:2]])
-    if abs(np.linalg.det(K)) < FRAME_TOL:
-        raise ValueError(f"motors A, B, C = {M} are collinear")
-    rhs = np.array([A @ A - B @ B - l[0] ** 2 + l[1] ** 2, A @ A - C @ C - l[0] ** 2 + l[2] ** 2])
-    # A - B and A - C have no z component (equal heights), so z drops out of both equations.
-    xy = np.linalg.solve(K, rhs)
-    return xy, float(l[0] ** 2 - np.sum((xy - A[:2]) ** 2))
+class _Triangle:
+    """What the region checks and the trilateration need of a motor frame ``M``, computed once.
+
+    The plant keeps one per frame (:meth:`CableRobot.set_motors`), so a step evaluates the
+    checks in scalar arithmetic without revalidating or re-deriving the frame. ``M`` is not
+    checked here (the public functions do).
+    """
+
+    def __init__(self, M: np.ndarray) -> None:
+        self.M = M
+        self.z_m = float(M[:, 2].min())
+        V = M[:, :2]
+        # Edge i (opposite motor i) from a = V[i+1] along e = V[i+2] - V[i+1], oriented (side)
+        # so that the opposite motor is at a positive distance.
+        self.edges = []
+        for i in range(3):
+            a, b, opposite = V[(i + 1) % 3], V[(i + 2) % 3], V[i]
+            edge = b - a
+            side = float(np.sign(_wedge(edge, opposite - a)))
+            norm = float(np.linalg.norm(edge))
+            self.edges.append((*a.tolist(), *edge.tolist(), side, norm))
+        A, B, C = M
+        # Trilateration: K (x, y) = rhs(l), K = 2 [A - B; A - C] (ground components).
+        self.K = (2.0 * np.array([A[:2] - B[:2], A[:2] - C[:2]])).tolist()
+        (k00, k01), (k10, k11) = self.K
+        self.det = k00 * k11 - k01 * k10
+        self.offsets = (float(A @ A - B @ B), float(A @ A - C @ C))
+        self.A = (float(A[0]), float(A[1]), float(A[2]))
+
+    def edge_distances(self, x: float, y: float) -> tuple[float, float, float]:
+        """Signed distances (m) of ``(x, y)`` from the lines BC, CA, AB (:func:`edge_distances`)."""
+        return tuple(
+            side * (ex * (y - ay) - ey * (x - ax)) / norm
+            for ax, ay, ex, ey, side, norm in self.edges
+        )
+
+    def region_exit(self, x: float, y: float, z: float, margin: float) -> RegionExit | None:
+        """:func:`region_exit` of the point ``(x, y, z)`` (m)."""
+        if not z < self.z_m:
+            reason = f"above the motors (z = {z:.4f} m >= z_m = {self.z_m:.4f} m)"
+            return RegionExit(reason, "above the motors", "")
+        d = self.edge_distances(x, y)
+        nearest = min(d)
+        if not nearest > margin:
+            i = d.index(nearest)
+            reason = (
+                f"projection not inside the triangle ({nearest:.4f} m from edge {EDGES[i]}, "
+                f"margin {margin} m)"
+            )
+            return RegionExit(reason, EDGES[i], CABLES[i])
+        return None
+
+    def trilaterate(self, l: np.ndarray) -> tuple[float, float, float]:
+        """``(x, y)`` of the sphere intersection and ``(z_m - z)^2`` (negative: none meet).
+
+        ``A - B`` and ``A - C`` have no z component (equal heights), so z drops out of both
+        sphere differences; the 2x2 system is solved by Cramer's rule.
+        """
+        if abs(self.det) < FRAME_TOL:
+            raise ValueError(f"motors A, B, C = {self.M} are collinear")
+        la, lb, lc = l.tolist()
+        r0 = self.offsets[0] - la**2 + lb**2
+        r1 = self.offsets[1] - la**2 + lc**2
+        (k00, k01), (k10, k11) = self.K
+        x = (r0 * k11 - k01 * r1) / self.det
+        y = (k00 * r1 - r0 * k10) / self.det
+        ax, ay, _ = self.A
+        return x, y, la**2 - ((x - ax) ** 2 + (y - ay) ** 2)
+
+    def below(self, x: float, y: float, radicand: float) -> tuple[float, float, float]:
+        """The trilaterated point ``(x, y, z_A - sqrt(radicand))`` (m), below the motors."""
+        return x, y, self.A[2] - math.sqrt(radicand)
 
 
 def _wedge(u: np.ndarray, v: np.ndarray) -> float:

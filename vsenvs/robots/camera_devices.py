@@ -12,6 +12,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable
 from typing import Any
 
+import mujoco
 import numpy as np
 
 from controllers.geometry import exp_se3, pose
@@ -100,6 +101,8 @@ class IdealCameraDevice(_CameraDevice):
 
     def __init__(self, sim: Simulation, limits: tuple[float, float]) -> None:
         self.sim, self.nominal, self.limits = sim, limits, limits
+        mount = sim.name_id(mujoco.mjtObj.mjOBJ_BODY, CAMERA_MOUNT)
+        self._mocap = int(sim.model.body_mocapid[mount])
         self.T_world_camera = np.eye(4)
         #: The goal camera pose: where the iiwa's camera is at ``IIWA_HOME``.
         self.T_home = IIWA7_DH.forward(IIWA_HOME) @ IIWA_CAMERA
@@ -113,7 +116,12 @@ class IdealCameraDevice(_CameraDevice):
         return self.nominal
 
     def move(self, twist: np.ndarray, period: float) -> dict[str, Any]:
-        self.place(self.T_world_camera @ exp_se3(period * twist))
+        # T exp(T nu^) is rigid by construction, so the mocap body is set without the checks
+        # of place (the same position and quaternion Simulation.set_mocap_pose writes).
+        T = self.T_world_camera @ exp_se3(period * twist)
+        self.T_world_camera, data = T, self.sim.data
+        data.mocap_pos[self._mocap] = T[:3, 3]
+        mujoco.mju_mat2Quat(data.mocap_quat[self._mocap], T[:3, :3].ravel())
         return {}
 
 
@@ -138,9 +146,7 @@ class ArmCameraDevice(_CameraDevice):
             )
         self.sim, self.qdot_max, self.rule, self.nominal = sim, qdot_max, rule, nominal
         self.limits = nominal
-        self.arm = SerialArm(
-            sim, IIWA_JOINTS, servo_dt=sim.timestep, speed_limits=np.full(7, qdot_max)
-        )
+        self.arm = SerialArm(sim, IIWA_JOINTS, speed_limits=np.full(7, qdot_max))
         self.arm.set_configuration(IIWA_HOME)
         #: The goal camera pose: the camera at ``IIWA_HOME``.
         self.T_home = self.T_world_camera

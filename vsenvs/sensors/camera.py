@@ -61,7 +61,7 @@ def mj_to_cv(T_world_mj: np.ndarray) -> np.ndarray:
 def transform_points(T_a_b: np.ndarray, points_b: np.ndarray) -> np.ndarray:
     """Points ``(N, 3)`` given in frame b expressed in frame a: ``R p + t`` with ``T_a_b``."""
     T = np.asarray(T_a_b, dtype=float)
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+    if T.shape != (4, 4) or not np.isfinite(T).all():
         raise ValueError(f"T_a_b must be a finite 4x4 transform, got shape {T.shape}")
     points = _finite(points_b, 3, "points_b")
     return points @ T[:3, :3].T + T[:3, 3]
@@ -151,9 +151,9 @@ class CameraModel:
         z = points[:, 2]
         in_front = z > 0.0
         safe_z = np.where(in_front, z, np.nan)
-        pixels = np.column_stack(
-            (self.fx * points[:, 0] / safe_z + self.cx, self.fy * points[:, 1] / safe_z + self.cy)
-        )
+        pixels = np.empty((len(points), 2))
+        pixels[:, 0] = self.fx * points[:, 0] / safe_z + self.cx
+        pixels[:, 1] = self.fy * points[:, 1] / safe_z + self.cy
         return pixels, z.copy(), in_front
 
     def back_project(self, pixels: np.ndarray, depth: np.ndarray) -> np.ndarray:
@@ -257,6 +257,6 @@ def _finite(array: np.ndarray, columns: int, name: str) -> np.ndarray:
         out = out[None, :]
     if out.ndim != 2 or out.shape[1] != columns:
         raise ValueError(f"{name} must have shape (N, {columns}), got {np.shape(array)}")
-    if not np.all(np.isfinite(out)):
+    if not np.isfinite(out).all():
         raise ValueError(f"{name} must be finite")
     return out

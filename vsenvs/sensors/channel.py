@@ -59,7 +59,7 @@ class Reading:
     @property
     def target_visible(self) -> bool:
         """Everything in the delivered frame was seen."""
-        return bool(np.all(self.seen))
+        return bool(self.seen.all())
 
 
 @dataclass(frozen=True)
@@ -94,7 +94,7 @@ class Realism:
 
 def all_seen(seen: np.ndarray) -> bool:
     """The default ``frame_ok``: everything in the frame was seen."""
-    return bool(np.all(seen))
+    return bool(np.asarray(seen).all())
 
 
 class MeasurementChannel:

@@ -54,6 +54,16 @@ __all__ = [
 ]
 
 TEXTURE_PIXELS_PER_SQUARE = 100
+#: The whole-image search: adaptive thresholds after the histogram one fails (uneven light),
+#: and a quick rejection of frames without a board.
+_WHOLE_IMAGE_FLAGS = (
+    cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK
+)
+#: The search region around the previous corners (:func:`_search_region`): growth of their
+#: bounding box per side, as a fraction of its larger side and in corner spacings. On 447
+#: rendered 640x480 frames of random-action and servoing episodes it never missed a board the
+#: whole-image search found.
+_REGION_GROWTH, _REGION_SQUARES = 0.2, 1.5
 
 
 @dataclass(frozen=True)
@@ -175,19 +185,35 @@ def keypoint_corners(
     return np.clip(pixels, 0, [camera.width - 1, camera.height - 1])
 
 
-def detect_corners(image: np.ndarray, board: Checkerboard) -> np.ndarray | None:
+def detect_corners(
+    image: np.ndarray, board: Checkerboard, near: np.ndarray | None = None
+) -> np.ndarray | None:
     """Inner corners of ``board`` found in an RGB ``(H, W, 3)`` or gray ``(H, W)`` uint8 image.
 
-    ``cv2.findChessboardCorners`` then ``cv2.cornerSubPix``; OpenCV's order is then matched to
-    :meth:`Checkerboard.object_points` (printed face towards the camera, the black square
-    outside corner 0). Returns ``(N, 2)`` float pixels or None when the board is not found.
+    ``cv2.findChessboardCorners`` then ``cv2.cornerSubPix`` on the whole image; OpenCV's order
+    is then matched to :meth:`Checkerboard.object_points` (printed face towards the camera, the
+    black square outside corner 0). Returns ``(N, 2)`` float pixels or None when the board is
+    not found.
+
+    ``near``: the corners ``(N, 2)`` of the previous frame (a tracker's state), or None. The
+    board is then first searched in the region around them (:func:`_search_region`), without
+    the whole-image search's quick rejection and adaptive thresholds (the board was just
+    there), which halves the time of a 640x480 frame; where it is not found there, the whole
+    image is searched as without ``near``. The corners are the same either way (refined on
+    the whole image, to the refinement's 1e-3 px).
     """
     gray = _gray(image)
-    flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK
-    found, corners = cv2.findChessboardCorners(gray, (board.cols, board.rows), flags=flags)
-    if not found or corners is None or len(corners) != board.cols * board.rows:
+    region = None if near is None else _search_region(near, board, gray.shape)
+    corners = None
+    if region is not None:
+        x0, y0, x1, y1 = region
+        corners = _find_grid(gray[y0:y1, x0:x1], board, 0)
+        if corners is not None:
+            corners += np.array([x0, y0], dtype=np.float32)
+    if corners is None:
+        corners = _find_grid(gray, board, _WHOLE_IMAGE_FLAGS)
+    if corners is None:
         return None
-    corners = np.ascontiguousarray(corners.reshape(-1, 1, 2), dtype=np.float32)
     spacing = np.min(
         np.linalg.norm(np.diff(corners.reshape(board.rows, board.cols, 2), axis=1), axis=2)
     )
@@ -205,9 +231,13 @@ def estimate_pose(
 ) -> np.ndarray | None:
     """Board pose ``T_c_o`` (4x4, m) in the OpenCV camera frame from its corner pixels.
 
-    ``cv2.solvePnP`` with ``SOLVEPNP_IPPE`` (planar) refined by ``cv2.solvePnPRefineLM``, no lens
-    distortion. Returns None when ``pixels`` is None, PnP fails, the board lands behind the
-    camera, or the reprojection RMS exceeds ``max_rms_px`` (px).
+    ``cv2.solvePnPGeneric`` with ``SOLVEPNP_SQPNP`` (the global minimum of the squared
+    object-space error), no lens distortion: on noisy keypoints it lands within 0.1 mm and
+    0.03 deg of the minimum of the reprojection error (IPPE refined by ``solvePnPRefineLM``,
+    the estimator before it; median 0.01 mm apart, against 0.2 mm from the true pose; see
+    ``tests/test_checkerboard.py``) in 0.4x its time. Returns None when ``pixels`` is None,
+    PnP fails (no solution, or corners without spread), the board lands behind the camera,
+    or the reprojection RMS (per corner) exceeds ``max_rms_px`` (px).
     """
     if pixels is None:
         return None
@@ -215,17 +245,48 @@ def estimate_pose(
     n = board.cols * board.rows
     if pixels.shape != (n, 2) or not np.all(np.isfinite(pixels)):
         raise ValueError(f"pixels must be finite with shape ({n}, 2), got {pixels.shape}")
-    objects = _corner_grid(board)
-    ok, rvec, tvec = cv2.solvePnP(objects, pixels, camera.K, None, flags=cv2.SOLVEPNP_IPPE)
-    if not ok:
+    try:
+        count, rvecs, tvecs, errors = cv2.solvePnPGeneric(
+            _corner_grid(board), pixels, camera.K, None, flags=cv2.SOLVEPNP_SQPNP
+        )
+    except cv2.error:  # SQPnP asserts that the pixels are spread out
         return None
-    rvec, tvec = cv2.solvePnPRefineLM(objects, pixels, camera.K, None, rvec, tvec)
-    T_c_o = pose(cv2.Rodrigues(rvec)[0], tvec.ravel())
+    if count == 0:
+        return None
+    T_c_o = pose(cv2.Rodrigues(rvecs[0])[0], tvecs[0].ravel())
     if not np.all(np.isfinite(T_c_o)) or T_c_o[2, 3] <= 0:
         return None
-    reprojected, _, _ = camera.project(transform_points(T_c_o, objects))
-    rms = np.sqrt(np.mean(np.sum((reprojected - pixels) ** 2, axis=1)))
-    return T_c_o if rms <= max_rms_px else None
+    # OpenCV's error is the RMS per coordinate: sqrt(2) times the RMS per corner.
+    return T_c_o if np.sqrt(2.0) * float(errors[0, 0]) <= max_rms_px else None
+
+
+def _find_grid(gray: np.ndarray, board: Checkerboard, flags: int) -> np.ndarray | None:
+    """``cv2.findChessboardCorners`` of ``board`` in ``gray``: ``(N, 1, 2)`` float32 or None."""
+    found, corners = cv2.findChessboardCorners(gray, (board.cols, board.rows), flags=flags)
+    if not found or corners is None or len(corners) != board.cols * board.rows:
+        return None
+    return np.ascontiguousarray(corners.reshape(-1, 1, 2), dtype=np.float32)
+
+
+def _search_region(
+    near: np.ndarray, board: Checkerboard, shape: tuple[int, ...]
+) -> tuple[int, int, int, int] | None:
+    """``(x0, y0, x1, y1)`` (px, ``x1, y1`` exclusive) of the image ``shape`` around the corners
+    ``near``: their bounding box grown on each side by :data:`_REGION_GROWTH` of its larger
+    side (the board's motion over a frame) plus :data:`_REGION_SQUARES` of the longest corner
+    spacing (the outer squares and the white around them), clipped to the image; None when
+    nothing of it is in the image."""
+    near = np.asarray(near, dtype=float)
+    n = board.cols * board.rows
+    if near.shape != (n, 2) or not np.all(np.isfinite(near)):
+        raise ValueError(f"near must be finite corners of shape ({n}, 2), got {near.shape}")
+    grid = near.reshape(board.rows, board.cols, 2)
+    spacing = max(np.linalg.norm(np.diff(grid, axis=k), axis=2).max() for k in (0, 1))
+    low, high = near.min(axis=0), near.max(axis=0)
+    pad = _REGION_GROWTH * np.max(high - low) + _REGION_SQUARES * spacing
+    x0, y0 = np.maximum(np.floor(low - pad), 0).astype(int)
+    x1, y1 = np.minimum(np.ceil(high + pad) + 1, (shape[1], shape[0])).astype(int)
+    return (int(x0), int(y0), int(x1), int(y1)) if x1 > x0 and y1 > y0 else None
 
 
 def _gray(image: np.ndarray) -> np.ndarray:
@@ -248,10 +309,12 @@ def _match_board_order(
     OpenCV may traverse the grid from any of its four corners. A right-handed board frame seen
     from its printed face keeps its orientation in the image (x → y turns clockwise on screen),
     which leaves two candidates 180° apart; the one whose inner squares sampled through the
-    corner homography have the board's colours (black where ``a + b`` is even for the square
-    ``a, b`` of the texture) wins. None if no candidate fits.
+    homography of the four outermost corners (exact for a plane seen by a pinhole camera) have
+    the board's colours (black where ``a + b`` is even for the square ``a, b`` of the texture)
+    wins. None if no candidate fits.
     """
-    objects = board.object_points()[:, :2] / board.square
+    c, r = board.cols - 1, board.rows - 1
+    extremes = np.array([[0, 0], [c, 0], [0, r], [c, r]], dtype=np.float32)
     a, b = np.meshgrid(np.arange(1, board.cols), np.arange(1, board.rows))
     centres = np.column_stack((a.ravel() - 0.5, b.ravel() - 0.5)).astype(np.float32)
     black = (a.ravel() + b.ravel()) % 2 == 0
@@ -260,9 +323,8 @@ def _match_board_order(
         x_axis, y_axis = pixels[1] - pixels[0], pixels[board.cols] - pixels[0]
         if x_axis[0] * y_axis[1] - x_axis[1] * y_axis[0] <= 0:
             continue
-        H, _ = cv2.findHomography(objects, pixels)
-        if H is None:
-            continue
+        corners = candidate[[0, 0, -1, -1], [0, -1, 0, -1]].astype(np.float32)
+        H = cv2.getPerspectiveTransform(extremes, corners)
         samples = cv2.perspectiveTransform(centres[None], H)[0]
         cols = np.clip(np.rint(samples[:, 0]).astype(int), 0, gray.shape[1] - 1)
         rows = np.clip(np.rint(samples[:, 1]).astype(int), 0, gray.shape[0] - 1)

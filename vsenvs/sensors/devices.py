@@ -66,9 +66,10 @@ class BoardCamera(CameraSensor):
     """An eye-in-hand camera seeing a checkerboard: corner pixels, then PnP (paper 000 §5).
 
     ``mode``: ``"keypoints"`` (corners projected from ``board_pose()``, Gaussian noise of
-    ``noise_px`` px, rounded to whole pixels) or ``"image"`` (rendered, detected). The first
-    five arguments are :class:`CameraSensor`'s; ``board`` is the target and ``board_pose()``
-    its pose ``T^c_o`` in the camera, from the simulator.
+    ``noise_px`` px, rounded to whole pixels) or ``"image"`` (rendered, detected; the search
+    starts around the previous frame's corners, a state :meth:`reset` clears at each episode
+    start). The first five arguments are :class:`CameraSensor`'s; ``board`` is the target and
+    ``board_pose()`` its pose ``T^c_o`` in the camera, from the simulator.
     """
 
     MODES = ("keypoints", "image")
@@ -83,12 +84,18 @@ class BoardCamera(CameraSensor):
         super().__init__(*camera)
         self.board, self.board_pose = board, board_pose
         self.noise_px = validate.real("noise_px", noise_px, 0.0)
+        self._last: np.ndarray | None = None  # the previous frame's corners ("image")
+
+    def reset(self) -> None:
+        """Forget the previous frame: the next image is searched whole (an episode start)."""
+        self._last = None
 
     def corners(self, rng: np.random.Generator) -> np.ndarray | None:
         """Corner pixels ``(N, 2)`` in board order, or None (board not detected)."""
         if self.mode == "image":
             frame = self.sim.render(self.name, self.camera.width, self.camera.height)
-            return detect_corners(frame, self.board)
+            self._last = detect_corners(frame, self.board, near=self._last)
+            return self._last
         return keypoint_corners(self.board_pose(), self.camera, self.board, self.noise_px, rng)
 
     def detect(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray] | None:
