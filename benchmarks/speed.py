@@ -169,12 +169,9 @@ def _floors(base: gym.Env, policy: PBVSMFPT, calls: int = 200) -> dict[str, floa
     min-norm point of its current 512 rows: what each part of a step cannot go below."""
     import cv2
 
-    from vsenvs.sensors.checkerboard import estimate_pose
-
     pixels = base.board_camera.corners(np.random.default_rng(0))
     objects, K = base.board.object_points(), base.camera.K
-    y = base._error(estimate_pose(pixels, base.camera, base.board))
-    rows = omega(policy.factors, y)
+    rows = omega(policy.factors, base.true_error())
     calls_of = {
         "physics": base.sim.kinematics,
         "PnP": lambda: cv2.solvePnP(objects, pixels, K, None, flags=cv2.SOLVEPNP_IPPE),
@@ -267,7 +264,7 @@ def ppo_rate(make_env, steps: int) -> tuple[int, float]:
         "MultiInputPolicy" if isinstance(venv.observation_space, gym.spaces.Dict) else "MlpPolicy"
     )
     model = PPO(policy, venv, n_steps=256, batch_size=128, n_epochs=4, seed=0, device="cpu")
-    model.set_logger(Logger(folder=None, output_formats=[]))  # no /tmp/SB3-<date> folder
+    model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3 log folder in the temp dir
     t0 = time.perf_counter()
     model.learn(total_timesteps=steps)
     wall = time.perf_counter() - t0

@@ -1,6 +1,6 @@
 """Shared test setup: headless software rendering before anything imports MuJoCo, and SB3's
-default log folder (a new ``/tmp/SB3-<date>`` per training otherwise) inside pytest's own
-temporary directory."""
+default log folder (otherwise a new ``SB3-<date>`` folder in the system temp directory
+per training) inside pytest's own temporary directory."""
 
 import os
 

@@ -486,10 +486,17 @@ def _pos_quat(T: np.ndarray) -> tuple[list[float], list[float]]:
 
 
 def _rigid(T: np.ndarray, name: str) -> np.ndarray:
+    """``T`` if it is a finite 4x4 rigid transform (orthonormal, ``det R = +1``), else a
+    ValueError naming it; cheap enough for a mocap body set every step."""
     T = np.asarray(T, dtype=float)
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+    if T.shape != (4, 4) or not np.isfinite(T).all():
         raise ValueError(f"{name} must be a finite 4x4 transform, got shape {T.shape}")
     R = T[:3, :3]
-    if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
+    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)  # det R by cofactors
+    if np.abs(R.T @ R - _EYE3).max() > 1e-6 or det < 0:
         raise ValueError(f"{name} does not hold a rotation")
     return T
+
+
+_EYE3 = np.eye(3)

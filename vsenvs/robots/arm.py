@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from controllers.geometry import exp_so3, inverse, log_so3, pose
+from controllers.geometry import exp_so3, inverse, pose
 from vsenvs.sim import Simulation
 
 __all__ = [
@@ -261,7 +261,7 @@ class SerialArm:
         self.set_configuration(q0)  # validates q0; every later q is clipped into the limits
         q, i = self.q, self._site_id(site)
         for _ in range(iterations):
-            error = _body_error(self.sim.site_pose(site), T_world_site)
+            error = self._body_error(i, T_world_site)
             if np.max(np.abs(error)) < 1e-9:
                 return q
             R = self.sim.data.site_xmat[i].reshape(3, 3)
@@ -380,9 +380,3 @@ def _displacement(twist: np.ndarray, t: float) -> np.ndarray:
     """``D = [exp(t [w]x), t v]`` (docs/paper000.md §1.4): the site's target displacement after
     ``t`` s."""
     return pose(exp_so3(t * twist[3:]), t * twist[:3])
-
-
-def _body_error(T: np.ndarray, T_goal: np.ndarray) -> np.ndarray:
-    """Motion ``(R^T (p* - p), log(R^T R*))`` from ``T`` to ``T_goal``, in the frame of ``T``."""
-    R = T[:3, :3]
-    return np.concatenate((R.T @ (T_goal[:3, 3] - T[:3, 3]), log_so3(R.T @ T_goal[:3, :3])))

@@ -483,7 +483,7 @@ class CableRobot:
             self.motor_angles = angles
         for lengths_k in ramp:
             upper[self._cables] = lengths_k
-            mujoco.mj_step(model, data)
+            mujoco.mj_step(model, data)  # Simulation.step's call, without its per-tick overhead
 
 
 def random_motors(rng: np.random.Generator) -> np.ndarray:

@@ -12,7 +12,6 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable
 from typing import Any
 
-import mujoco
 import numpy as np
 
 from controllers.geometry import exp_se3, pose
@@ -101,8 +100,6 @@ class IdealCameraDevice(_CameraDevice):
 
     def __init__(self, sim: Simulation, limits: tuple[float, float]) -> None:
         self.sim, self.nominal, self.limits = sim, limits, limits
-        mount = sim.name_id(mujoco.mjtObj.mjOBJ_BODY, CAMERA_MOUNT)
-        self._mocap = int(sim.model.body_mocapid[mount])
         self.T_world_camera = np.eye(4)
         #: The goal camera pose: where the iiwa's camera is at ``IIWA_HOME``.
         self.T_home = IIWA7_DH.forward(IIWA_HOME) @ IIWA_CAMERA
@@ -116,12 +113,7 @@ class IdealCameraDevice(_CameraDevice):
         return self.nominal
 
     def move(self, twist: np.ndarray, period: float) -> dict[str, Any]:
-        # T exp(T nu^) is rigid by construction, so the mocap body is set without the checks
-        # of place (the same position and quaternion Simulation.set_mocap_pose writes).
-        T = self.T_world_camera @ exp_se3(period * twist)
-        self.T_world_camera, data = T, self.sim.data
-        data.mocap_pos[self._mocap] = T[:3, 3]
-        mujoco.mju_mat2Quat(data.mocap_quat[self._mocap], T[:3, :3].ravel())
+        self.place(self.T_world_camera @ exp_se3(period * twist))
         return {}
 
 
