@@ -10,20 +10,25 @@ medians of ``--repeats`` timed blocks, beside ratios measured in the same run:
 * for the training configurations, SB3 PPO's training steps/s on the env (2 envs, MLP) over
   PPO's on a trivial env with the same spaces (the learner's own cost).
 
-Then the time split of ``vsenvs/PBVSArm-v0`` in closed loop with ``PBVSMFPT`` (MFPT-1
-bounds, eta = 0.5): the same calls the env makes are timed (physics = the servo's kinematic
+Then ``gym.make_vec`` (sync: N copies stepped in one process) of the training configurations,
+N = 1, 8 and 64. Then the time split of ``vsenvs/PBVSArm-v0`` in closed loop with ``PBVSMFPT``
+(MFPT-1 bounds, eta = 0.5): the same calls the env makes are timed (physics = the servo's kinematic
 updates, servo/IK = the rest of the servo, rendering, detection, keypoints, PnP, the rest of
 the step: the task's observation, true error and reward; controller: ``predict``), beside the
-floors of the three parts measured alone in the same run: one kinematic update, one IPPE PnP
-on the same corners, one min-norm point of the same 512 rows.
+floors of the three parts measured alone in the same run: one kinematic update, one call of
+the sensor's PnP solver (SQPnP; IPPE, the cheapest planar PnP, beside it) on the same corners,
+one cold min-norm point of the 512 rows of each observation of the loop.
 
-Last, the issue's targets, each with the value measured here and "met" or the shortfall.
+Last, the issue's targets, each with the value measured here and "met" or the shortfall, and
+for a short one where its time goes.
 Writes ``results/speed.md`` and prints it.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
+import itertools
 import json
 import time
 from collections import defaultdict
@@ -55,6 +60,8 @@ ROWS: tuple[tuple[str, dict[str, Any], bool], ...] = (
     ("vsenvs/IBVS3D-v0", {"robot": "ideal", "sensor": "rgbd"}, False),
     ("vsenvs/IBVS3DTracking-v0", {"robot": "ideal", "sensor": "points"}, False),
 )
+#: Copies per vector env of the training configurations (the rows with PPO).
+VECTOR_SIZES = (1, 8, 64)
 #: Sensors of the PBVS time split: keypoints, and images at 640x480.
 SENSORS = (("keypoints", (1280, 1024)), ("image", (640, 480)))
 
@@ -64,6 +71,7 @@ class _Timers:
 
     def __init__(self) -> None:
         self.total: dict[str, float] = defaultdict(float)
+        self.calls: dict[str, int] = defaultdict(int)
         self._undo: list = []
 
     def wrap(self, owner, name: str, label: str) -> None:
@@ -75,6 +83,7 @@ class _Timers:
                 return original(*args, **kwargs)
             finally:
                 self.total[label] += time.perf_counter() - t0
+                self.calls[label] += 1
 
         setattr(owner, name, timed)
         self._undo.append((owner, name, original))
@@ -106,12 +115,17 @@ def raw_physics(model, seconds: float = 1.0) -> tuple[float, float]:
     return step_rtf, per_tick
 
 
-def _loop(env: gym.Env, policy: PBVSMFPT, steps: int, timers: _Timers) -> tuple[float, float]:
-    """Wall time (s) inside ``env.step`` and inside the controller over ``steps`` steps."""
+def _loop(
+    env: gym.Env, policy: PBVSMFPT, steps: int, timers: _Timers
+) -> tuple[float, float, list[np.ndarray]]:
+    """Wall time (s) inside ``env.step`` and inside the controller over ``steps`` steps, and
+    the observations the controller saw."""
     obs, _ = env.reset(seed=0)
     timers.total.clear()  # the reset's IK is not part of a step
-    state, wall, control = None, 0.0, 0.0
+    timers.calls.clear()
+    state, wall, control, seen = None, 0.0, 0.0, []
     for k in range(steps):
+        seen.append(obs)
         t0 = time.perf_counter()
         action, state = policy.predict(obs, state, episode_start=np.array([k == 0]))
         t1 = time.perf_counter()
@@ -120,7 +134,7 @@ def _loop(env: gym.Env, policy: PBVSMFPT, steps: int, timers: _Timers) -> tuple[
         control += t1 - t0
         if terminated:  # the board was lost: the numbers would not be representative
             raise RuntimeError(f"the loop lost the board at step {k}")
-    return wall, control
+    return wall, control, seen
 
 
 def measure(sensor: str, size: tuple[int, int], steps: int) -> dict:
@@ -136,16 +150,16 @@ def measure(sensor: str, size: tuple[int, int], steps: int) -> dict:
     base = env.unwrapped
     policy = PBVSMFPT.from_env(env, eta=0.5)
     timers = _Timers()
-    wall, _ = _loop(env, policy, steps, timers)
+    wall, _, _ = _loop(env, policy, steps, timers)
     timers.wrap(base.sim, "kinematics", "physics")
     timers.wrap(base.arm, "servo", "servo")
     timers.wrap(base.sim, "render", "rendering")
     timers.wrap(devices, "detect_corners", "detection")
     timers.wrap(devices, "keypoint_corners", "keypoints")
     timers.wrap(devices, "estimate_pose", "PnP")
-    timed_wall, control = _loop(env, policy, steps, timers)
+    timed_wall, control, seen = _loop(env, policy, steps, timers)
     timers.restore()
-    floors = _floors(base, policy)
+    floors = _floors(base, policy, seen)
     env.close()
     split = dict(timers.total)
     split["rest of step"] = (
@@ -159,30 +173,36 @@ def measure(sensor: str, size: tuple[int, int], steps: int) -> dict:
         "steps_per_s": steps / wall,
         "rtf": steps * base.control_period / wall,
         "split_ms": {k: 1e3 * v / steps for k, v in split.items()},
+        "updates_per_step": timers.calls["physics"] / steps,
         "floors_ms": floors,
+        "period": base.control_period,
         "model": base.sim.model,
     }
 
 
-def _floors(base: gym.Env, policy: PBVSMFPT, calls: int = 200) -> dict[str, float]:
-    """Milliseconds of one kinematic update, one IPPE PnP on the env's current corners and one
-    min-norm point of its current 512 rows: what each part of a step cannot go below."""
+def _floors(base: gym.Env, policy: PBVSMFPT, seen: list[np.ndarray]) -> dict[str, float]:
+    """Milliseconds of what each part of a step cannot go below: one kinematic update; one
+    call of the sensor's PnP solver (SQPnP) on the env's current corners, and of IPPE, the
+    cheapest planar PnP; one cold min-norm point of the 512 rows of each observation the
+    controller saw."""
     import cv2
 
     pixels = base.board_camera.corners(np.random.default_rng(0))
     objects, K = base.board.object_points(), base.camera.K
-    rows = omega(policy.factors, base.true_error())
-    calls_of = {
-        "physics": base.sim.kinematics,
-        "PnP": lambda: cv2.solvePnP(objects, pixels, K, None, flags=cv2.SOLVEPNP_IPPE),
-        "controller": lambda: min_norm_point(rows),
+    rows = [omega(policy.factors, np.asarray(y, dtype=float)) for y in seen]
+    sqpnp, ippe = cv2.SOLVEPNP_SQPNP, cv2.SOLVEPNP_IPPE
+    calls_of = {  # label: (call, items per call, calls)
+        "physics": (base.sim.kinematics, 1, 200),
+        "PnP": (lambda: cv2.solvePnPGeneric(objects, pixels, K, None, flags=sqpnp), 1, 200),
+        "IPPE": (lambda: cv2.solvePnP(objects, pixels, K, None, flags=ippe), 1, 200),
+        "controller": (lambda: [min_norm_point(p) for p in rows], len(rows), 1),
     }
     floors = {}
-    for label, call in calls_of.items():
+    for label, (call, items, calls) in calls_of.items():
         t0 = time.perf_counter()
         for _ in range(calls):
             call()
-        floors[label] = 1e3 * (time.perf_counter() - t0) / calls
+        floors[label] = 1e3 * (time.perf_counter() - t0) / (items * calls)
     return floors
 
 
@@ -208,6 +228,34 @@ def random_steps(env: gym.Env, steps: int) -> tuple[int, float]:
         if terminated or truncated:
             env.reset()
     return steps, wall
+
+
+def vector_rate(env_id: str, kwargs: dict, n_envs: int, steps: int) -> tuple[int, float]:
+    """``gym.make_vec(..., vectorization_mode="sync")`` of ``n_envs`` copies, random actions,
+    autoreset inside the timed steps: ``(env steps, seconds)`` over ``steps`` vector steps."""
+    venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="sync", **kwargs)
+    venv.reset(seed=0)
+    venv.action_space.seed(0)
+    actions = [venv.action_space.sample() for _ in range(steps)]
+    t0 = time.perf_counter()
+    for action in actions:
+        venv.step(action)
+    wall = time.perf_counter() - t0
+    venv.close()
+    return n_envs * steps, wall
+
+
+def vector_table(rates: dict) -> list[str]:
+    """Env steps/s of the sync vector env for each training configuration and size."""
+    sizes = sorted({n for _, n in rates})
+    lines = [
+        "| environment (sensor) | " + " | ".join(f"N = {n}" for n in sizes) + " |",
+        "| --- | " + " | ".join("---" for _ in sizes) + " |",
+    ]
+    for key in dict.fromkeys(k for k, _ in rates):
+        label = _row_label(key[0], dict(key[1]))
+        lines.append(f"| {label} | " + " | ".join(f"{rates[(key, n)]:.0f}" for n in sizes) + " |")
+    return lines
 
 
 def camera_sensor(env: gym.Env) -> devices.CameraSensor | None:
@@ -251,25 +299,51 @@ class TrivialEnv(gym.Env):
         return self._obs, 0.0, False, self._t >= self._episode_steps, {}
 
 
-def ppo_rate(make_env, steps: int) -> tuple[int, float]:
-    """SB3 PPO (MLP, 2 envs, n_steps 256) training for ``steps`` steps: ``(steps, seconds)``."""
+class _Clock(gym.Wrapper):
+    """Wall time spent inside the wrapped env's ``step`` and ``reset``, and its episodes."""
+
+    def __init__(self, env: gym.Env, totals: dict[str, float]) -> None:
+        super().__init__(env)
+        self._totals = totals
+
+    def step(self, action):
+        t0 = time.perf_counter()
+        try:
+            return self.env.step(action)
+        finally:
+            self._totals["env_seconds"] += time.perf_counter() - t0
+
+    def reset(self, **kwargs):
+        t0 = time.perf_counter()
+        try:
+            return self.env.reset(**kwargs)
+        finally:
+            self._totals["env_seconds"] += time.perf_counter() - t0
+            self._totals["resets"] += 1
+
+
+def ppo_rate(make_env, steps: int) -> dict[str, float]:
+    """SB3 PPO (MLP, 2 envs, n_steps 256) training for ``steps`` steps: ``steps``, ``seconds``,
+    the ``env_seconds`` inside the envs' steps and resets, and their ``resets``."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.logger import Logger
 
     torch.set_num_threads(1)
-    venv = make_vec_env(make_env, n_envs=2, seed=0)
+    clock = {"env_seconds": 0.0, "resets": 0}
+    venv = make_vec_env(lambda: _Clock(make_env(), clock), n_envs=2, seed=0)
     policy = (
         "MultiInputPolicy" if isinstance(venv.observation_space, gym.spaces.Dict) else "MlpPolicy"
     )
     model = PPO(policy, venv, n_steps=256, batch_size=128, n_epochs=4, seed=0, device="cpu")
     model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3 log folder in the temp dir
+    clock.update(env_seconds=0.0, resets=0)  # the model's first reset is not training
     t0 = time.perf_counter()
     model.learn(total_timesteps=steps)
     wall = time.perf_counter() - t0
     venv.close()
-    return steps, wall
+    return {"steps": steps, "seconds": wall, **clock}
 
 
 def measure_row(env_id: str, kwargs: dict, ppo: bool, args: argparse.Namespace) -> dict:
@@ -289,8 +363,10 @@ def measure_row(env_id: str, kwargs: dict, ppo: bool, args: argparse.Namespace) 
         episode = env.spec.max_episode_steps or 1000
         trivial = ppo_rate(lambda: TrivialEnv(env, episode), args.ppo_steps)
         real = ppo_rate(lambda: gym.make(env_id, **kwargs), args.ppo_steps)
-        row["ppo_steps_per_s"] = real[0] / real[1]
-        row["ppo_trivial_steps_per_s"] = trivial[0] / trivial[1]
+        row["ppo_steps_per_s"] = real["steps"] / real["seconds"]
+        row["ppo_trivial_steps_per_s"] = trivial["steps"] / trivial["seconds"]
+        row["ppo_env_ms"] = 1e3 * real["env_seconds"] / real["steps"]
+        row["ppo_episode_steps"] = real["steps"] / max(real["resets"], 1)
     env.close()
     return row
 
@@ -338,22 +414,36 @@ def split_table(results: dict) -> list[str]:
 
 def floor_table(result: dict) -> list[str]:
     """Each part of the keypoints step against its floor (:func:`_floors`), target 2x."""
-    parts = {"physics": "physics + servo/IK", "PnP": "PnP", "controller": "controller"}
+    split, floors = result["split_ms"], result["floors_ms"]
     lines = [
         "| part | per step (ms) | its floor (ms) | ratio (target <= 2x) |",
         "| --- | --- | --- | --- |",
     ]
-    split = result["split_ms"]
-    for key, label in parts.items():
-        value = split[key] + (split["servo/IK"] if key == "physics" else 0.0)
-        floor = result["floors_ms"][key]
+    for label, value, floor in _parts(result):
         lines.append(f"| {label} | {value:.3f} | {floor:.3f} | {value / floor:.1f}x |")
+    ippe = floors["IPPE"]
+    lines.append(
+        f"| PnP against IPPE (cheapest planar PnP) | {split['PnP']:.3f} | {ippe:.3f} "
+        f"| {split['PnP'] / ippe:.1f}x |"
+    )
     return lines
 
 
-def target_table(rows: dict, split: dict, step_rtf: float) -> list[str]:
-    """The issue's targets against the values measured in this run."""
-    keypoints = split[SENSORS[0]]
+def _parts(result: dict) -> list[tuple[str, float, float]]:
+    """``(part, ms per step, floor ms)`` of the servo, PnP (floor: its SQPnP call) and the
+    controller (floor: a cold min-norm point)."""
+    split, floors = result["split_ms"], result["floors_ms"]
+    return [
+        ("physics + servo/IK", split["physics"] + split["servo/IK"], floors["physics"]),
+        ("PnP", split["PnP"], floors["PnP"]),
+        ("controller", split["controller"], floors["controller"]),
+    ]
+
+
+def target_table(rows: dict, split: dict, step_rtf: float, period: float) -> list[str]:
+    """The issue's targets against the values measured in this run, each short one with the
+    measured reason (where the time goes)."""
+    keypoints, rendered = split[SENSORS[0]], split[SENSORS[1]]
 
     def row(env_id: str, **kwargs: Any) -> dict:
         return rows[(env_id, tuple(kwargs.items()))]
@@ -364,38 +454,82 @@ def target_table(rows: dict, split: dict, step_rtf: float) -> list[str]:
     )
     cable = row("vsenvs/CableRobot-v0", sensor="position")
     ibvs = row("vsenvs/IBVS3D-v0", robot="ideal", sensor="points")
-    checks = [  # (measure, value, target, higher is better, unit)
-        ("PBVS keypoints + MFPT, steps/s", keypoints["steps_per_s"], 2000, True, ""),
+    ms = keypoints["split_ms"]
+    step = 1e3 / keypoints["steps_per_s"]
+    where = (
+        f"the {step:.3f} ms step: servo {ms['physics'] + ms['servo/IK']:.3f} "
+        f"({keypoints['updates_per_step']:.1f} kinematic updates), PnP {ms['PnP']:.3f}, "
+        f"keypoints {ms['keypoints']:.3f}, the rest {ms['rest of step']:.3f} ms (Python)"
+    )
+    physics = f"raw mj_step simulates the {period} s period in {1e3 * period / step_rtf:.3f} ms; "
+    image_ms = rendered["split_ms"]
+    render = (
+        f"render {image_ms['rendering']:.2f} ms, detection {image_ms['detection']:.2f} ms, "
+        f"PnP {image_ms['PnP']:.2f} ms per step"
+    )
+    checks = [  # (measure, value, target, higher is better, unit, why it is short)
+        ("PBVS keypoints + MFPT, steps/s", keypoints["steps_per_s"], 2000, True, "", where),
         (
             "PBVS keypoints + MFPT, real-time factor / raw mj_step's",
             keypoints["rtf"] / step_rtf,
             1.0,
             True,
             "x",
+            physics + where,
         ),
-        ("PBVS keypoints, random actions, steps/s", pbvs["steps_per_s"], 2000, True, ""),
-        ("cable (position), random actions, steps/s", cable["steps_per_s"], 2000, True, ""),
-        ("IBVS3D (ideal, points), random actions, steps/s", ibvs["steps_per_s"], 2000, True, ""),
-        ("PBVS rendered 640x480, steps/s", image["steps_per_s"], 40, True, ""),
+        ("PBVS keypoints, random actions, steps/s", pbvs["steps_per_s"], 2000, True, "", where),
+        ("cable (position), random actions, steps/s", *_rate_check(cable)),
+        ("IBVS3D (ideal, points), random actions, steps/s", *_rate_check(ibvs)),
+        ("PBVS rendered 640x480, steps/s", image["steps_per_s"], 40, True, "", render),
         (
             "PBVS rendered 640x480, step / bare render",
             image.get("step_over_render", np.nan),
             1.3,
             False,
             "x",
+            render,
         ),
     ]
+    reasons = {
+        "physics + servo/IK": f"{keypoints['updates_per_step']:.1f} kinematic updates per step; "
+        "the rest is the Newton IK in Python",
+        "PnP": "Rodrigues, the pose checks and the reprojection test around the solver call",
+        "controller": "predict's checks, Omega(y) and the warm-started solve",
+    }
+    for label, value, floor in _parts(keypoints):
+        checks.append((f"PBVS {label} / its floor", value / floor, 2.0, False, "x", reasons[label]))
     for label, r in (("PBVS", pbvs), ("cable", cable), ("IBVS3D", ibvs)):
         if "ppo_steps_per_s" in r:
             ratio = r["ppo_steps_per_s"] / r["ppo_trivial_steps_per_s"]
-            checks.append((f"PPO on {label} / PPO on a trivial env", ratio, 0.6, True, "x"))
-    lines = ["| target | measured | goal | verdict |", "| --- | --- | --- | --- |"]
-    for label, value, goal, higher, unit in checks:
+            own = 1e3 / r["ppo_trivial_steps_per_s"]
+            env = 1e3 / r["ppo_steps_per_s"] - own
+            why = (
+                f"PPO's own {own:.3f} ms per step; the env adds {env:.3f} ms: "
+                f"{r['ppo_env_ms']:.3f} ms inside its steps and resets (a reset every "
+                f"{r['ppo_episode_steps']:.0f} steps; a random-action step alone is "
+                f"{1e3 / r['steps_per_s']:.3f} ms), the rest in SB3 around them; 60 % needs "
+                f"at most {own * (1 / 0.6 - 1):.3f} ms"
+            )
+            checks.append((f"PPO on {label} / PPO on a trivial env", ratio, 0.6, True, "x", why))
+    lines = [
+        "| target | measured | goal | verdict | why (where short) |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for label, value, goal, higher, unit, why in checks:
         met = value >= goal if higher else value <= goal
         verdict = "met" if met else f"short by {_shortfall(max(goal / value, value / goal))}"
         sign = ">=" if higher else "<="
-        lines.append(f"| {label} | {value:.2f}{unit} | {sign} {goal}{unit} | {verdict} |")
+        lines.append(
+            f"| {label} | {value:.2f}{unit} | {sign} {goal}{unit} | {verdict} "
+            f"| {'' if met else why} |"
+        )
     return lines
+
+
+def _rate_check(row: dict) -> tuple[float, float, bool, str, str]:
+    """The ``>= 2000 steps/s`` check of an env row not split into parts."""
+    why = f"a step takes {1e3 / row['steps_per_s']:.3f} ms (not split into parts)"
+    return row["steps_per_s"], 2000, True, "", why
 
 
 def _shortfall(ratio: float) -> str:
@@ -417,6 +551,11 @@ def main(argv: list[str]) -> int:
     rows = {}
     for env_id, kwargs, ppo in tqdm(ROWS, desc="environments"):
         rows[(env_id, tuple(kwargs.items()))] = measure_row(env_id, kwargs, ppo, args)
+    vector = {}
+    trained = [(env_id, kwargs) for env_id, kwargs, ppo in ROWS if ppo]
+    for (env_id, kwargs), n in tqdm(list(itertools.product(trained, VECTOR_SIZES)), desc="vector"):
+        run = functools.partial(vector_rate, env_id, kwargs, n, max(args.steps // n, 2))
+        vector[((env_id, tuple(kwargs.items())), n)] = _median_rate(run, args.repeats)
     split = {}
     for sensor, size in tqdm(SENSORS, desc="PBVS split"):
         steps = args.split_steps if sensor == "keypoints" else max(args.split_steps // 10, 10)
@@ -426,6 +565,10 @@ def main(argv: list[str]) -> int:
         f"## Environment speed (random actions; medians of {args.repeats} blocks)",
         "",
         *env_table(rows),
+        "",
+        "## Vector envs (`gym.make_vec`, sync, random actions with autoreset; env steps/s)",
+        "",
+        *vector_table(vector),
         "",
         "## PBVSArm-v0 time split (MFPT-1, PBVSMFPT eta = 0.5 in the loop)",
         "",
@@ -438,7 +581,7 @@ def main(argv: list[str]) -> int:
         "",
         "## Targets (issue 14)",
         "",
-        *target_table(rows, split, step_rtf),
+        *target_table(rows, split, step_rtf, split[SENSORS[0]]["period"]),
         "",
         "```json",
         json.dumps(provenance(), indent=1),

@@ -102,9 +102,12 @@ def log_so3(R: np.ndarray) -> np.ndarray:
     return np.array([x * factor, y * factor, z * factor])
 
 
+_IDENTITY4 = np.eye(4)
+
+
 def pose(R: np.ndarray, t: np.ndarray) -> np.ndarray:
     """4x4 homogeneous transform from a rotation ``R`` and a translation ``t`` (m)."""
-    T = np.eye(4)
+    T = _IDENTITY4.copy()  # half the cost of np.eye(4), on every pose of every step
     T[:3, :3] = R
     T[:3, 3] = t
     return T

@@ -172,7 +172,9 @@ def min_norm_point_qp(
 def _start_indices(start: Sequence[int] | None, n: int) -> list[int]:
     if start is None:
         return []
-    idx = np.unique(np.asarray(start, dtype=int).ravel())
+    idx = np.asarray(start, dtype=int).ravel()
+    if idx.size > 1 and not (idx[1:] > idx[:-1]).all():  # a support is sorted and unique already
+        idx = np.unique(idx)
     if idx.size and (idx[0] < 0 or idx[-1] >= n):
         raise ValueError(f"start indices must lie in [0, {n}), got {idx.tolist()}")
     return idx.tolist()
@@ -263,12 +265,12 @@ def _warm_corral(
     P: np.ndarray, sq: np.ndarray, start: list[int], scale2: float
 ) -> tuple[list[int], np.ndarray, np.ndarray]:
     """Initial corral, weights and point: the warm-start points if their affine minimiser is
-    a convex combination, else the warm-start point (without a warm start: the point) of
-    least norm."""
+    a convex combination, else the point of least norm (a cold start: starting from the
+    warm-start point of least norm instead made the control loop's solves 2x slower)."""
     if len(start) > 1:
         Q = P.take(start, axis=0)
         alpha = _affine_minimiser(Q, scale2)
         if alpha is not None and alpha.min() > _WEIGHT_TOL:
             return start, alpha, alpha @ Q
-    j = start[int(sq.take(start).argmin())] if start else int(sq.argmin())
+    j = int(sq.argmin())
     return [j], _ONE, P[j].copy()

@@ -93,7 +93,11 @@ class Policy(ABC):
         if state is None or len(state) != n_envs:
             state = tuple(self.initial_memory() for _ in range(n_envs))
         if episode_start is not None:
-            starts = np.broadcast_to(np.asarray(episode_start, dtype=bool).ravel(), (n_envs,))
+            starts = np.asarray(episode_start, dtype=bool).ravel().tolist()
+            if len(starts) == 1:
+                starts *= n_envs
+            elif len(starts) != n_envs:
+                raise ValueError(f"episode_start has {len(starts)} entries for {n_envs} envs")
             fresh = self.initial_memory
             state = tuple(fresh() if s else m for s, m in zip(starts, state, strict=True))
         if not batched:  # the fast path of a single observation: no per-env loop or stacking

@@ -136,10 +136,13 @@ def test_speed_reports_every_row_the_split_against_its_floors_and_each_target(tm
     for env_id, kwargs, _ in speed.ROWS:
         assert speed._row_label(env_id, kwargs) in out
     targets = out.split("## Targets")[1].split("```")[0]
-    verdicts = [
-        line.rsplit("|", 2)[1].strip()
+    cells = [
+        [cell.strip() for cell in line.split("|")[4:6]]
         for line in targets.splitlines()
         if "| >=" in line or "| <=" in line
     ]
-    assert len(verdicts) == 7 and all(v == "met" or v.startswith("short by ") for v in verdicts)
+    assert len(cells) == 10
+    for verdict, why in cells:
+        assert (verdict, why) == ("met", "") or (verdict.startswith("short by ") and why)
     assert "its floor (ms)" in out
+    assert all(f"N = {n}" in out for n in speed.VECTOR_SIZES)

@@ -68,9 +68,14 @@ def test_contract(env_id):
 
 
 @pytest.mark.parametrize("env_id", vsenvs.ENV_IDS)
-@pytest.mark.parametrize("name", ["plant", "sim", "frame_ok", "no_such_kwarg"])
+@pytest.mark.parametrize(
+    "name", ["plant", "sim", "frame_ok", "action_scale", "servo_site", "no_such_kwarg"]
+)
 def test_an_unknown_kwarg_is_a_type_error_naming_it(env_id, name):
     """Even a kwarg named like an argument the task passes to the template (``plant``,
-    ``sim``, ``frame_ok``) is unknown to the user-facing constructor."""
+    ``sim``, ``frame_ok``, the arm rig's ``servo_site`` and ``action_scale``) is unknown to the
+    user-facing constructor (the cable robot's ``action_scale`` is its own kwarg)."""
+    if (env_id, name) == ("vsenvs/CableRobot-v0", "action_scale"):
+        pytest.skip("a kwarg of the cable robot")
     with pytest.raises(TypeError, match=f"unknown kwargs \\['{name}'\\]"):
         gym.make(env_id, **{name: 1})

@@ -42,6 +42,10 @@ def test_memory_is_carried_and_reset_per_env_on_episode_start():
     assert np.allclose(actions[:, 0], [0.02, 0.0, 0.02]) and state == (3, 1, 3)
     _, state = policy.predict(obs, state=None)  # no state: every env starts fresh
     assert state == (1, 1, 1)
+    _, state = policy.predict(obs, state, episode_start=True)  # one flag for every env
+    assert state == (1, 1, 1)
+    with pytest.raises(ValueError, match="episode_start has 2 entries for 3 envs"):
+        policy.predict(obs, state, episode_start=np.array([True, False]))
 
 
 def test_dict_observations():

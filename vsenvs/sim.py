@@ -41,6 +41,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from controllers.geometry import pose
 from vsenvs.sensors.camera import CameraModel, mj_to_cv
 
 __all__ = [
@@ -464,10 +465,7 @@ class Simulation:
 
 
 def _pose_from(xmat: np.ndarray, xpos: np.ndarray) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3] = np.reshape(xmat, (3, 3))
-    T[:3, 3] = xpos
-    return T
+    return pose(np.reshape(xmat, (3, 3)), xpos)
 
 
 def _pose_of(pos: np.ndarray, quat: np.ndarray) -> np.ndarray:

@@ -80,14 +80,19 @@ class BoardArmEnv(ServoEnv):
     Args:
         servo_site: ``"flange"`` (the action is the flange twist) or ``"camera"``.
         hand_eye: the fixed ``H = T^f_c`` (4x4) or ``"random"`` (drawn by :meth:`_draw_hand_eye`).
+        action_scale: physical units per unit action.
+
+    These three are the task's (positional only): a user's kwarg of one of their names is the
+    template's unknown-kwarg ``TypeError``.
     """
 
     def __init__(
         self,
-        *,
         servo_site: str,
         hand_eye: np.ndarray | str,
         action_scale: np.ndarray,
+        /,
+        *,
         sensor: str = "keypoints",
         control_period: float = 0.15,
         terminate_on_success: bool = True,

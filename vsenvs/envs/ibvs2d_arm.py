@@ -121,7 +121,7 @@ class IBVS2DArmEnv(BoardArmEnv):
             "success_tolerance", success_tolerance, 0.0, low_open=True
         )
         H = hand_eye_transform(*vector)
-        super().__init__(servo_site="camera", hand_eye=H, action_scale=PBVS_ACTION_SCALE, **kwargs)
+        super().__init__("camera", H, PBVS_ACTION_SCALE, **kwargs)
         self.n_points = n = self.board.cols * self.board.rows
         self.pixel_error_bound = 2.0 * FEATURE_BOUND * max(self.camera.fx, self.camera.fy)
         self._goal_pixels = self._pixels(self.T_cstar_o)
