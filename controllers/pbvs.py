@@ -104,7 +104,7 @@ class PBVSMFPT(Policy):
     @functools.cached_property
     def certificate(self) -> Certificate:
         """The certified ``(v0, mu0)`` bounds of the polytope (docs/paper000.md §1.6), computed
-        on first use: the ``mu0`` search takes up to 30 s, which a controller that only acts
+        on first use: the ``mu0`` search takes a few seconds, which a controller that only acts
         should not pay."""
         return certify_nonsingularity(self.rpy_bounds, self.xyz_bounds)
 

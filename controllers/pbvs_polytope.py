@@ -22,6 +22,7 @@ import itertools
 from typing import NamedTuple
 
 import numpy as np
+from scipy.optimize import minimize
 
 from controllers.geometry import hat, ypr_rotation
 from controllers.min_norm_point import min_norm_point
@@ -49,12 +50,11 @@ _ZERO_DISTANCE = 1e-12  # a distance below this is the origin inside the hull (r
 _SEED = 20250  # fixed sampling seed: nonsingularity() is a pure function of the bounds
 _V0_TOLERANCE, _V0_CELLS = 0.02, 20_000  # certify v0 to 2 %, or stop after this many cells
 _ROUNDING = 1e-12  # subtracted from every certified bound (rounding of the dot products)
-_MU0_TOLERANCE, _MU0_CELLS = 0.10, 6500  # certify mu0 to 10 %, or stop after this many cells
-_FIT_FRACTION = 0.8  # sample points for the separating map: centre +- 0.8 half-width per axis
-_TAU_RANGE, _TAU_STEPS, _TAU_ROWS = (1e-4, 1e3), 8, 16  # S-lemma multiplier search (log scale)
-_EIG_MARGIN = 1e-9  # relative margin for the rounding of the 6x6 eigenvalues
-_CORNERS = np.array(list(itertools.product((False, True), repeat=5)))  # (32, 5) box corners
-_PHI = (np.sqrt(5.0) - 1.0) / 2.0  # golden section
+_MU0_TOLERANCE, _MU0_CELLS = 0.02, 32  # certify mu0 to 2 %, or stop after this many cells
+_SOFT_MIN = (0.1, 0.03, 0.01)  # smoothing of the separating-map ascent, relative to the bound
+_ASCENT_STEPS, _ASCENT_ROUNDS = 100, 3  # L-BFGS-B iterations per round, rounds per smoothing
+_WORKING_ROWS, _ADDED_ROWS = 32, 16  # vertices the ascent starts with, adds per round
+_EIG_MARGIN = 1e-9  # relative margin for the rounding of the 6x6 products and eigenvalues
 
 
 class PolytopeFactors(NamedTuple):
@@ -188,12 +188,12 @@ def certify_nonsingularity(rpy_bounds: Bounds, xyz_bounds: Bounds | None = None)
     summing to at least 1. The cell with the lowest bound is bisected along its longest edge
     until that bound is within 2 % of the smallest distance sampled, or 20 000 cells are spent
     (the bound reached is still proven). ``mu0``: the better of the closed form of
-    :func:`_mu0_lower` and a branch and bound on ``S^5`` with the second-order cell bound of
-    :func:`_mu0_cell_bound` (:func:`_certified_mu0`; 10 % or 6500 cells). Upper bounds are
+    :func:`_mu0_lower` and a branch and bound on ``S^5`` with the S-procedure cell bound of
+    :func:`_mu0_cell_bound` (:func:`_certified_mu0`; 2 % or 32 cells). Upper bounds are
     distances attained at sampled directions (:func:`nonsingularity` and the cells' centres).
     A ``v0_lower`` of 0 means the test could not certify the polytope non-singular (a
     direction with a zero or near-zero distance exists). Cached; ``v0`` about a second,
-    ``mu0`` up to about 30 s per bound set.
+    ``mu0`` a few seconds per bound set (about 0.5 s per cell).
     """
     rpy = _hashable(_parse_bounds(rpy_bounds, "rpy_bounds", half_width=np.pi / 2))
     v0 = _certified_v0(rpy)
@@ -386,44 +386,37 @@ def _certified_mu0(
     five coordinates in ``[-1, 1]``): the six faces cover every direction or its negative, and
     a split at one midpoint keeps the cover exact. The lowest cell (bound of
     :func:`_mu0_cell_bound`, or its parent's if higher: a child is part of its parent) is
-    halved along its angularly longest side until that bound is within 10 % of the smallest
-    distance sampled, or 6500 cells are spent. The result is the better of the lowest cell
-    bound and the closed form of :func:`_mu0_lower`. The search is
-    skipped when the closed form is already within 10 %; it stops early when it can no longer
-    beat the closed form within the budget (every open cell below it still needs a split, i.e.
-    two more cells) or when more than 650 open cells lie below it (far from beating it).
+    halved along its angularly longest side, the children's separating maps starting from the
+    parent's, until that bound is within 2 % of the smallest distance sampled, or 32 cells are
+    spent. The result is the better of the lowest cell bound and the closed form of
+    :func:`_mu0_lower`; the search is skipped when the closed form is already within 2 %.
     """
     v0_lower = _certified_v0(rpy)[0]
     if v0_lower <= 0.0:
         return 0.0, _mu0(rpy, xyz)
     R, t = pbvs_factors(np.array(rpy), np.array(xyz))[:2]
     closed = _mu0_lower(R, t, v0_lower)
-    M = pbvs_polytope(np.array(rpy), np.array(xyz))
     upper = _mu0(rpy, xyz)
     if closed >= (1.0 - _MU0_TOLERANCE) * upper:
         return closed, upper
-    heap: list[tuple[float, int, int, np.ndarray, np.ndarray, float]] = []
+    M = pbvs_polytope(np.array(rpy), np.array(xyz))
+    heap: list[tuple[float, int, int, np.ndarray, np.ndarray, np.ndarray]] = []
     for face in range(6):
         lo, hi = -np.ones(5), np.ones(5)
-        bound, value, tau = _mu0_cell_bound(M, face, lo, hi, 0.1)
+        bound, value, K = _mu0_cell_bound(M, face, lo, hi, None)
         upper = min(upper, value)
-        heap.append((bound, face, face, lo, hi, tau))
+        heap.append((bound, face, face, lo, hi, K))
     heapq.heapify(heap)
-    count, below = len(heap), sum(cell[0] < closed for cell in heap)
-    while heap[0][0] < (1.0 - _MU0_TOLERANCE) * upper and 2 * below <= _MU0_CELLS - count:
-        if below > _MU0_CELLS // 10:
-            return closed, upper  # far from beating the closed form: stop early
-        parent, _, face, lo, hi, tau = heapq.heappop(heap)
-        below -= parent < closed
+    count = len(heap)
+    while heap[0][0] < (1.0 - _MU0_TOLERANCE) * upper and count + 2 <= _MU0_CELLS:
+        parent, _, face, lo, hi, K = heapq.heappop(heap)
         axis = _longest_side(face, lo, hi)
         lower_hi, upper_lo = hi.copy(), lo.copy()
         lower_hi[axis] = upper_lo[axis] = 0.5 * (lo[axis] + hi[axis])
         for child_lo, child_hi in ((lo, lower_hi), (upper_lo, hi)):
-            bound, value, child_tau = _mu0_cell_bound(M, face, child_lo, child_hi, tau)
-            bound = max(bound, parent)  # the parent's bound holds on its part too
+            bound, value, child_K = _mu0_cell_bound(M, face, child_lo, child_hi, K)
             upper = min(upper, value)
-            below += bound < closed
-            heapq.heappush(heap, (bound, count, face, child_lo, child_hi, child_tau))
+            heapq.heappush(heap, (max(bound, parent), count, face, child_lo, child_hi, child_K))
             count += 1
     return max(closed, heap[0][0]), upper
 
@@ -442,91 +435,135 @@ def _longest_side(face: int, lo: np.ndarray, hi: np.ndarray) -> int:
 
 
 def _mu0_cell_bound(
-    M: np.ndarray, face: int, lo: np.ndarray, hi: np.ndarray, tau: float
-) -> tuple[float, float, float]:
+    M: np.ndarray, face: int, lo: np.ndarray, hi: np.ndarray, start: np.ndarray | None
+) -> tuple[float, float, np.ndarray]:
     """Proven lower bound of ``dist(0, conv{M_j^T y})`` over the unit ``y`` of a cell, the
-    distance at its centre and a multiplier to start its children with (docs/paper000.md
-    §1.6, "Certified bounds").
+    distance ``f_c`` at its centre and the separating map ``K`` (docs/paper000.md §1.6,
+    "Certified bounds").
 
-    Any ``u != 0`` gives ``dist >= min_j u.M_j^T y / |u|``. First order: ``u`` = the centre's
-    min-norm point for the whole cell, checked at the 32 unit corners ``q_m`` (``y`` is a
-    combination of them with weights summing to at least 1). Second order: ``u = K y``, ``K``
-    the least-squares linear fit of ``f_c w(y) / |w(y)|`` at the centre and at 10 points
-    ``+-0.8`` half-width along the axes (``w(y)`` the min-norm point, ``f_c`` the centre's
-    distance). By AM-GM ``|Ky| |y| <= y^T D y``, ``D = (K^T K / f_c + f_c I) / 2``, and the cell
-    lies in the cap ``(c.y)^2 >= cos^2(r) |y|^2`` around its centre ``c`` (a convex cone holding
-    the corners); so if ``S_j - tau_j C - gamma D`` is positive semidefinite for every ``j``,
-    with ``S_j = sym(M_j K)``, ``C = c c^T - cos^2(r) I`` and any ``tau_j >= 0`` (S-lemma),
-    then ``u.M_j^T y >= gamma |u| |y|`` on the cell. ``gamma`` is the smallest eigenvalue of
-    ``L^-1 (S_j - tau_j C) L^-T`` (``D = L L^T``; ``tau_j`` from :func:`_s_lemma`), less a
-    relative 1e-9 for the rounding of the eigenvalues, and divided by ``1 + |L^-1 D L^-T - I|_F``
-    for the computed inverse ``L^-1``.
+    Any ``u != 0`` gives ``dist >= min_j u.M_j^T y / |u|``; take ``u = K y``. By AM-GM ``|Ky|
+    |y| <= y^T D y``, ``D = (K^T K / f_c + f_c I) / 2``, and the cone of the box (with its
+    negative) is exactly where the five ``y^T C_a y`` of :func:`_box_constraints` are ``>= 0``;
+    so if ``S_j - sum_a tau_ja C_a - gamma D`` is positive semidefinite for every ``j``, with
+    ``S_j = sym(M_j K)`` and any ``tau_ja >= 0`` (S-procedure), then ``u.M_j^T y >= gamma |u|
+    |y|`` on the cell. ``(K, tau)`` come from :func:`_separating_map`, started at ``start`` (the
+    parent's ``K``; ``f_c I`` if ``None``). ``gamma`` is the smallest eigenvalue of ``L^-1 (S_j
+    - sum_a tau_ja C_a) L^-T`` (``D = L L^T``), less ``1e-9 |L^-1|_F^2 max_j (|M_j|_F |K|_F +
+    sum_a tau_ja |C_a|_F)`` for the rounding of the products and eigenvalues, and divided by
+    ``1 + |L^-1 D L^-T - I|_F`` (plus ``1e-9 |L^-1|_F^2 |D|_F``) for the computed ``L^-1``.
     """
     centre = _gnomonic(face, (lo + hi) / 2)
-    corners = _gnomonic(face, np.where(_CORNERS, hi, lo))
-    cos_r = float(np.min(corners @ centre)) - _ROUNDING
-    w, xi = min_norm_point(centre @ M, return_weights=True)
-    value = float(np.linalg.norm(w))
+    value = float(np.linalg.norm(min_norm_point(centre @ M)))
+    K = value * np.eye(6) if start is None else start
     if value <= _ZERO_DISTANCE:
-        return 0.0, value, tau
-    first = float(np.min((M @ w) @ corners.T)) / value
-    offsets = np.diag(_FIT_FRACTION * (hi - lo) / 2)
-    samples = np.vstack([centre, _gnomonic(face, (lo + hi) / 2 + np.vstack([offsets, -offsets]))])
-    support = np.flatnonzero(xi)
-    fitted = np.array([w] + [min_norm_point(y @ M, start=support) for y in samples[1:]])
-    targets = fitted * (value / np.linalg.norm(fitted, axis=1))[:, None]
-    K = np.linalg.lstsq(samples, targets, rcond=None)[0].T
-    D = 0.5 * (K.T @ K / value + value * np.eye(6))
+        return 0.0, value, K
+    C = _box_constraints(face, lo, hi)
+    K, taus = _separating_map(M, C, K, value)
+    W, E, Li, D = _whitened(M, C, K, value)
+    gamma = float(np.min(np.linalg.eigvalsh(W - np.einsum("ja,akl->jkl", taus, E))[:, 0]))
+    whitening = float(np.linalg.norm(Li)) ** 2  # |L^-1|_F^2: the growth of the rounding
+    sizes = np.linalg.norm(M, axis=(1, 2)) * np.linalg.norm(K)  # >= |sym(M_j K)|_F
+    sizes += taus @ np.linalg.norm(C, axis=(1, 2))
+    residual = float(np.linalg.norm(Li @ D @ Li.T - np.eye(6)))
+    residual += _EIG_MARGIN * whitening * float(np.linalg.norm(D))
+    bound = (gamma - _EIG_MARGIN * whitening * float(sizes.max())) / (1.0 + residual) - _ROUNDING
+    return (bound if bound > 0.0 else 0.0), value, K  # 0 for a NaN too
+
+
+def _box_constraints(face: int, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``(5, 6, 6)`` matrices ``C_a = sym(l_a h_a^T)``, ``l_a = e_a - lo_a e_f``, ``h_a = hi_a
+    e_f - e_a``: ``y^T C_a y = (y_a - lo_a y_f)(hi_a y_f - y_a)``, and all five are ``>= 0``
+    exactly on the cone over the box of the face ``f`` and its negative (``y_f = 0`` forces
+    ``y = 0``, otherwise divide by ``y_f^2``)."""
+    eye = np.eye(6)
+    axes = np.delete(np.arange(6), face)
+    low = eye[axes] - lo[:, None] * eye[face]
+    high = hi[:, None] * eye[face] - eye[axes]
+    outer = low[:, :, None] * high[:, None, :]
+    return 0.5 * (outer + np.swapaxes(outer, 1, 2))
+
+
+def _whitened(
+    M: np.ndarray, C: np.ndarray, K: np.ndarray, scale: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``L^-1 sym(M_j K) L^-T``, ``L^-1 C_a L^-T``, ``L^-1`` and ``D = (K^T K / scale + scale I)
+    / 2 = L L^T`` of :func:`_mu0_cell_bound`."""
+    D = 0.5 * (K.T @ K / scale + scale * np.eye(6))
     Li = np.linalg.inv(np.linalg.cholesky(D))
     S = M @ K
-    W = Li @ (0.5 * (S + np.swapaxes(S, 1, 2))) @ Li.T
-    E = Li @ (np.outer(centre, centre) - cos_r**2 * np.eye(6)) @ Li.T
-    gamma, taus = _s_lemma(W, E, tau)
-    scale = float(np.max(np.linalg.norm(W, axis=(1, 2)))) + np.max(taus) * np.linalg.norm(E)
-    residual = float(np.linalg.norm(Li @ D @ Li.T - np.eye(6))) + _ROUNDING
-    second = (gamma - _EIG_MARGIN * scale) / (1.0 + residual)
-    return max(first - _ROUNDING, second - _ROUNDING, 0.0), value, float(np.median(taus))
+    return Li @ (0.5 * (S + np.swapaxes(S, 1, 2))) @ Li.T, Li @ C @ Li.T, Li, D
 
 
-def _s_lemma(W: np.ndarray, E: np.ndarray, tau: float) -> tuple[float, np.ndarray]:
-    """``min_j max_{tau_j >= 0} lambda_min(W_j - tau_j E)`` from below, and the ``tau_j``.
+def _separating_map(
+    M: np.ndarray, C: np.ndarray, K: np.ndarray, scale: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(K, tau)`` (``(6, 6)``, ``(512, 5)``) raising ``min_j lambda_min`` of the pencil
+    ``(S_j - sum_a tau_ja C_a, D)`` of :func:`_mu0_cell_bound`, from ``K`` and ``tau = 0``.
 
-    Every row starts at ``tau``; the lowest rows are searched by golden section in
-    ``log(tau)`` (``lambda_min`` is concave in ``tau``, so unimodal) and at ``tau = 0``, the other
-    rows are tried at the median of the searched ``tau_j``, for up to three rounds while the
-    lowest row is not a searched one. Any ``tau_j >= 0`` is valid: the search need not be exact.
+    For a fixed ``gamma >= 0`` the condition of :func:`_mu0_cell_bound` is convex in ``(K,
+    tau)`` (``D`` is convex in ``K``), so the problem is quasi-concave; it need not be solved
+    exactly, since any ``(K, tau)`` gives a valid certificate. L-BFGS-B ascends the soft
+    minimum ``-mu log sum exp(-lambda / mu)`` of the eigenvalues (gradients ``M_j^T v v^T -
+    lambda K v v^T / scale`` in ``K`` and ``-v^T C_a v`` in ``tau_ja`` for an eigenvector ``v``
+    with ``v^T D v = 1``) with ``mu`` shrinking from 0.1 to 0.01 of the bound. It works on the
+    32 lowest vertices, the others taking the median of their multipliers, and adds up to 16
+    vertices that come within ``3 mu`` of the minimum after each round. Returns the best pair
+    met (``scale``: the centre's distance ``f_c``).
     """
+    rows, multipliers = np.arange(len(M)), np.zeros((len(M), len(C)))
+    lowest = _pencil_minima(M, C, K, multipliers, scale)
+    best = (float(lowest.min()), K, multipliers.copy())
+    working = np.argsort(lowest)[:_WORKING_ROWS]
+    for relative in _SOFT_MIN:
+        for _ in range(_ASCENT_ROUNDS):
+            mu = relative * max(abs(best[0]), 0.05 * scale)
+            result = minimize(
+                _soft_minimum,
+                np.concatenate([K.ravel() / scale, multipliers[working].ravel()]),
+                args=(M[working], C, scale, mu),
+                jac=True,
+                method="L-BFGS-B",
+                bounds=[(None, None)] * 36 + [(0.0, None)] * (len(working) * len(C)),
+                options={"maxiter": _ASCENT_STEPS},
+            )
+            K = result.x[:36].reshape(6, 6) * scale
+            multipliers[working] = result.x[36:].reshape(len(working), len(C))
+            others = np.setdiff1d(rows, working)
+            multipliers[others] = np.median(multipliers[working], axis=0)
+            lowest = _pencil_minima(M, C, K, multipliers, scale)
+            if lowest.min() > best[0]:
+                best = (float(lowest.min()), K, multipliers.copy())
+            close = others[lowest[others] < lowest[working].min() + 3.0 * mu]
+            if len(close) == 0:
+                break
+            working = np.concatenate([working, close[np.argsort(lowest[close])[:_ADDED_ROWS]]])
+    return best[1], best[2]
 
-    def smallest(rows: np.ndarray, t: np.ndarray | float) -> np.ndarray:
-        return np.linalg.eigvalsh(W[rows] - np.reshape(t, (-1, 1, 1)) * E)[:, 0]
 
-    taus = np.full(len(W), tau)
-    values = smallest(np.arange(len(W)), tau)
-    searched = np.zeros(len(W), dtype=bool)
-    for _ in range(3):
-        rows = np.flatnonzero(~searched)[np.argsort(values[~searched])[:_TAU_ROWS]]
-        a, b = np.full((2, len(rows)), np.log(_TAU_RANGE)[:, None])
-        x = np.stack([b - _PHI * (b - a), a + _PHI * (b - a)])
-        fx = np.stack([smallest(rows, np.exp(x[0])), smallest(rows, np.exp(x[1]))])
-        for _ in range(_TAU_STEPS):
-            right = fx[0] < fx[1]  # the maximum lies in [x0, b]
-            a, b = np.where(right, x[0], a), np.where(right, b, x[1])
-            new = np.where(right, a + _PHI * (b - a), b - _PHI * (b - a))
-            f_new = smallest(rows, np.exp(new))
-            x = np.where(right, [x[1], new], [new, x[0]])
-            fx = np.where(right, [fx[1], f_new], [f_new, fx[0]])
-        candidates = np.stack([fx[0], fx[1], smallest(rows, 0.0), values[rows]])
-        where = np.stack([np.exp(x[0]), np.exp(x[1]), np.zeros(len(rows)), taus[rows]])
-        best = np.argmax(candidates, axis=0)
-        values[rows], taus[rows] = candidates[best, range(len(rows))], where[best, range(len(rows))]
-        searched[rows] = True
-        rest = np.flatnonzero(~searched)
-        if searched[np.argmin(values)] or len(rest) == 0:
-            break
-        common = float(np.median(taus[searched]))
-        tried = smallest(rest, common)
-        better = tried > values[rest]
-        values[rest[better]], taus[rest[better]] = tried[better], common
-        if searched[np.argmin(values)]:
-            break
-    return float(values.min()), taus
+def _pencil_minima(
+    M: np.ndarray, C: np.ndarray, K: np.ndarray, taus: np.ndarray, scale: float
+) -> np.ndarray:
+    """``lambda_min`` of the pencil ``(S_j - sum_a tau_ja C_a, D)`` for every vertex ``j``."""
+    W, E = _whitened(M, C, K, scale)[:2]
+    return np.linalg.eigvalsh(W - np.einsum("ja,akl->jkl", taus, E))[:, 0]
+
+
+def _soft_minimum(
+    x: np.ndarray, M: np.ndarray, C: np.ndarray, scale: float, mu: float
+) -> tuple[float, np.ndarray]:
+    """Minus the soft minimum of :func:`_separating_map` over ``x = (K / scale, tau)`` and its
+    gradient, both divided by ``scale``."""
+    K = x[:36].reshape(6, 6) * scale
+    taus = x[36:].reshape(len(M), len(C))
+    W, E, Li = _whitened(M, C, K, scale)[:3]
+    lam, Z = np.linalg.eigh(W - np.einsum("ja,akl->jkl", taus, E))
+    V = Li.T @ Z  # generalised eigenvectors, v^T D v = 1
+    weights = np.exp((lam.min() - lam) / mu)
+    total = float(weights.sum())
+    weights /= total
+    P = np.einsum("jki,jli,ji->jkl", V, V, weights)
+    weighted = np.einsum("jki,jli,ji->kl", V, V, weights * lam)
+    grad_K = np.einsum("jmk,jml->kl", M, P) - K @ weighted / scale
+    grad_tau = -np.einsum("jkl,akl->ja", P, C)
+    value = float(lam.min()) - mu * np.log(total)
+    return -value / scale, -np.concatenate([grad_K.ravel() * scale, grad_tau.ravel()]) / scale

@@ -7,6 +7,7 @@ from pbvs_harness import DEG, RPY, XYZ
 
 from controllers import PBVSMFPT, certify_nonsingularity, min_norm_point, pbvs_polytope
 from controllers.pbvs_polytope import (
+    _box_constraints,
     _cell_bound,
     _gnomonic,
     _mu0_cell_bound,
@@ -88,24 +89,44 @@ def test_the_guaranteed_rate_uses_the_certified_mu0():
     assert euler.guaranteed_rate is None  # Eq. (34) holds at the goal only
 
 
+def test_the_box_constraints_describe_the_cone_of_the_box_exactly():
+    """docs/paper000.md §1.6: ``y^T C_a y >= 0`` for all five ``a`` iff ``y`` or ``-y`` is in
+    the cone over the box of the face."""
+    rng = np.random.default_rng(3)
+    lo, hi = np.array([-1.0, -0.5, 0.0, 0.2, -0.3]), np.array([-0.5, 0.5, 0.1, 1.0, 0.9])
+    C = _box_constraints(2, lo, hi)
+    inside = np.insert(lo + rng.random((500, 5)) * (hi - lo), 2, 1.0, axis=1)
+    inside *= rng.choice((-2.0, 0.5), size=(500, 1))
+    assert np.all(np.einsum("na,cab,nb->nc", inside, C, inside) >= -1e-12)
+    outside = rng.normal(size=(2000, 6))
+    x = np.delete(outside, 2, axis=1) / outside[:, 2:3]
+    outside = outside[np.any((x < lo) | (x > hi), axis=1)]
+    assert np.all(np.min(np.einsum("na,cab,nb->nc", outside, C, outside), axis=1) < 0.0)
+
+
 @pytest.mark.parametrize("rpy_xyz", [("RPY-b", "XYZ-a"), ("RPY-c", "XYZ-b")])
 def test_a_mu0_cell_bound_is_below_every_direction_of_its_box(rpy_xyz):
-    """The second-order cell bound of docs/paper000.md §1.6: below the distance at the corners
-    and at random directions of random boxes on random cube faces, and not vacuous on small
-    boxes."""
+    """The S-procedure cell bound of docs/paper000.md §1.6 on a whole cube face and on random
+    boxes (each search started from the previous box's map): the separating direction ``u =
+    K y`` itself keeps ``u.M_j^T y >= bound |u|`` at the corners and at random directions (so
+    the distance is at least the bound), and the bound is within 5 % of the smallest distance
+    sampled on boxes of width <= 0.5."""
     rng = np.random.default_rng(11)
     M = pbvs_polytope(RPY[rpy_xyz[0]], XYZ[rpy_xyz[1]])
-    for width in (0.6, 0.2, 0.05, 0.01):
-        for face in rng.integers(0, 6, size=3):
-            lo = rng.uniform(-1.0, 1.0 - width, size=5)
-            hi = lo + width * rng.uniform(0.5, 1.0, size=5)
-            bound, value, _ = _mu0_cell_bound(M, int(face), lo, hi, 0.1)
-            corners = np.where(np.indices((2,) * 5).reshape(5, -1).T, hi, lo)
-            inside = lo + rng.random((300, 5)) * (hi - lo)
-            distances = _distances(M, _gnomonic(int(face), np.vstack([corners, inside])))
-            assert 0.0 <= bound <= min(distances.min(), value)
-            if width <= 0.05:
-                assert bound >= 0.5 * distances.min()
+    K = None
+    for width in (2.0, 0.5, 0.05):
+        face = int(rng.integers(0, 6))
+        lo = rng.uniform(-1.0, 1.0 - width, size=5) if width < 2.0 else -np.ones(5)
+        hi = lo + width * (rng.uniform(0.5, 1.0, size=5) if width < 2.0 else 1.0)
+        bound, value, K = _mu0_cell_bound(M, face, lo, hi, K)
+        corners = np.where(np.indices((2,) * 5).reshape(5, -1).T, hi, lo)
+        Y = _gnomonic(face, np.vstack([corners, lo + rng.random((300, 5)) * (hi - lo)]))
+        U = Y @ K.T
+        separation = np.einsum("na,jab,nb->nj", Y, M, U).min(axis=1) / np.linalg.norm(U, axis=1)
+        distances = _distances(M, Y)
+        assert 0.0 < bound <= min(separation.min(), distances.min(), value)
+        if width <= 0.5:
+            assert bound >= 0.95 * distances.min()
 
 
 def _closed_form(rpy: str, xyz: str) -> float:
@@ -114,28 +135,30 @@ def _closed_form(rpy: str, xyz: str) -> float:
 
 
 @pytest.mark.parametrize(
-    ("rpy", "xyz", "mu0", "ratio"),
+    ("rpy", "xyz", "mu0"),
     [
-        ("RPY-a", "XYZ-a", 0.67500, 0.9),  # the closed form already reaches 93 %
-        pytest.param("RPY-a", "XYZ-b", 0.48314, 0.9, marks=pytest.mark.slow),
-        pytest.param("RPY-b", "XYZ-b", 0.30147, 0.6, marks=pytest.mark.slow),
+        ("RPY-a", "XYZ-a", 0.67500),
+        pytest.param("RPY-a", "XYZ-b", 0.48314, marks=pytest.mark.slow),
+        pytest.param("RPY-b", "XYZ-a", 0.40780, marks=pytest.mark.slow),
+        pytest.param("RPY-b", "XYZ-b", 0.30147, marks=pytest.mark.slow),
+        pytest.param("RPY-c", "XYZ-a", 0.10350, marks=pytest.mark.slow),
+        pytest.param("RPY-c", "XYZ-b", 0.05936, marks=pytest.mark.slow),
     ],
 )
-def test_mu0_certificate_reaches_its_documented_fraction_of_the_reference(rpy, xyz, mu0, ratio):
-    """docs/paper000.md §1.6, "Certified bounds": 90 % of the reference for RPY-a with either
-    translation box; the branch and bound improves on the closed form for RPY-b + XYZ-b."""
+def test_mu0_certificate_brackets_the_reference_within_two_percent(rpy, xyz, mu0):
+    """docs/paper000.md §1.6, "Certified bounds": the branch and bound proves at least 98 % of
+    the reference for every bound set, beyond the closed form."""
     c = certify_nonsingularity(RPY[rpy], XYZ[xyz])
     assert c.mu0_lower <= mu0 <= c.mu0_upper + 1e-5
-    # the search stops at 90 % of its own attained upper bound, which matches the reference
+    # the search stops at 98 % of its own attained upper bound, which matches the reference
     # to the reference's 5 digits: compare with the smaller of the two
-    assert c.mu0_lower >= ratio * min(mu0, c.mu0_upper)
-    assert c.mu0_lower >= _closed_form(rpy, xyz)
+    assert c.mu0_lower >= 0.98 * min(mu0, c.mu0_upper)
+    assert c.mu0_lower > _closed_form(rpy, xyz)
 
 
 @pytest.mark.slow
 def test_the_branch_and_bound_mu0_holds_on_dense_random_directions():
     rng = np.random.default_rng(6)
-    c = certify_nonsingularity(RPY["RPY-a"], XYZ["XYZ-b"])
-    assert c.mu0_lower > _closed_form("RPY-a", "XYZ-b")  # the branch and bound decided
-    M = pbvs_polytope(RPY["RPY-a"], XYZ["XYZ-b"])
+    c = certify_nonsingularity(RPY["RPY-c"], XYZ["XYZ-b"])
+    M = pbvs_polytope(RPY["RPY-c"], XYZ["XYZ-b"])
     assert _distances(M, _unit(rng, 6, 2000)).min() >= c.mu0_lower
