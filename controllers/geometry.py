@@ -21,6 +21,7 @@ __all__ = [
     "inverse",
     "log_se3",
     "log_so3",
+    "norm",
     "pbvs_error",
     "pose",
     "principal_axes",
@@ -102,6 +103,14 @@ def log_so3(R: np.ndarray) -> np.ndarray:
     return np.array([x * factor, y * factor, z * factor])
 
 
+def norm(v: np.ndarray) -> float:
+    """Euclidean norm of a real float vector: ``np.linalg.norm(v)`` to the bit (the same
+    ``sqrt(v . v)`` of ``v`` made contiguous) without its dispatch, for the environments' hot
+    path."""
+    v = v.ravel()
+    return math.sqrt(v.dot(v))
+
+
 _IDENTITY4 = np.eye(4)
 
 
@@ -115,8 +124,8 @@ def pose(R: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 def inverse(T: np.ndarray) -> np.ndarray:
     """``T^{-1}`` of a rigid transform, computed as ``(R^T, -R^T t)``."""
-    R, t = T[:3, :3], T[:3, 3]
-    return pose(R.T, -R.T @ t)
+    R_T = T[:3, :3].T
+    return pose(R_T, -R_T @ T[:3, 3])
 
 
 def twist_hat(nu: np.ndarray) -> np.ndarray:

@@ -17,6 +17,7 @@ from controllers.geometry import (
     inverse,
     log_se3,
     log_so3,
+    norm,
     pose,
     rot_xyz,
     twist_hat,
@@ -75,6 +76,16 @@ def test_pose_and_inverse():
         T = random_pose(rng)
         assert np.allclose(inverse(T) @ T, np.eye(4), atol=1e-14)
         assert np.allclose(inverse(T), np.linalg.inv(T), atol=1e-13)
+
+
+def test_norm_is_numpys_norm_to_the_bit():
+    rng = np.random.default_rng(2)
+    for _ in range(200):
+        v = rng.normal(size=6) * 10.0 ** rng.uniform(-12, 3)
+        T = random_pose(rng)
+        for part in (v, v[:3], v[3:], T[:3, 3], T[0, :3]):  # contiguous and strided
+            assert norm(part) == np.linalg.norm(part)
+            assert isinstance(norm(part), float)
 
 
 def test_adjoint_maps_body_twists_and_matches_spec_formulas():

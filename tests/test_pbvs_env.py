@@ -139,6 +139,25 @@ def test_start_state_and_info():
     assert info["servo_tracking_error"][0] < 1e-4 and not info["saturated"]
 
 
+def test_a_frame_computes_the_true_pose_once_and_it_is_fresh_outside_frames():
+    env = gym.make("vsenvs/PBVSArm-v0")
+    base = env.unwrapped
+    env.reset(seed=0)
+    computed, board_in_camera = [], base._board_in_camera
+    base._board_in_camera = lambda: computed.append(1) or board_in_camera()
+    _, _, _, _, info = env.step(np.full(6, 0.5, dtype=np.float32))
+    assert len(computed) == 1  # the keypoint sensor and the true error share it
+    np.testing.assert_array_equal(info["error_true"], base.true_error())
+    before = base.true_object_pose()
+    base.arm.set_configuration(base.arm.q + 0.01)  # moved outside a step: nothing is held
+    after = base.true_object_pose()
+    np.testing.assert_array_equal(
+        after, inverse(base.sim.camera_pose("camera")) @ base.T_world_board
+    )
+    assert not np.allclose(after, before) and len(computed) == 4
+    env.close()
+
+
 @pytest.mark.parametrize("scenario", sorted(SCENARIOS))
 def test_mfpt_reaches_the_tolerance_in_every_table1_scenario(scenario):
     env = gym.make("vsenvs/PBVSArm-v0", **_scenario(scenario))

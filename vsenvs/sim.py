@@ -341,7 +341,10 @@ class Simulation:
 
     def site_pose(self, name: str) -> np.ndarray:
         """``T^world_site`` of site ``name``."""
-        i = self.name_id(mujoco.mjtObj.mjOBJ_SITE, name)
+        return self.site_pose_at(self.name_id(mujoco.mjtObj.mjOBJ_SITE, name))
+
+    def site_pose_at(self, i: int) -> np.ndarray:
+        """``T^world_site`` of the site of index ``i`` (:meth:`name_id`): a servo's hot path."""
         return _pose_from(self.data.site_xmat[i], self.data.site_xpos[i])
 
     def camera_pose(self, name: str, convention: str = "cv") -> np.ndarray:
@@ -465,7 +468,7 @@ class Simulation:
 
 
 def _pose_from(xmat: np.ndarray, xpos: np.ndarray) -> np.ndarray:
-    return pose(np.reshape(xmat, (3, 3)), xpos)
+    return pose(xmat.reshape(3, 3), xpos)
 
 
 def _pose_of(pos: np.ndarray, quat: np.ndarray) -> np.ndarray:

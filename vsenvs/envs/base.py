@@ -219,8 +219,8 @@ class ServoEnv(gym.Env):
         super().reset(seed=seed)
         info = {"action_clipped": False}
         merge_info(info, self._start_episode(options), "task's start")
-        reading = self.channel.reset(self._initial_measurement(), self.np_random)
-        return self._finish(info, reading)[:2]
+        initial = self._initial_measurement()
+        return self._frame(lambda: self.channel.reset(initial, self.np_random), info)[:2]
 
     def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         normalised, clipped = self.validate_action(action)
@@ -229,7 +229,7 @@ class ServoEnv(gym.Env):
             info, self.plant.act(normalised * self.action_scale, self.control_period), "plant"
         )
         merge_info(info, self._advance(), "task's advance")
-        observation, info, reading = self._finish(info, self.channel.read(self.np_random))
+        observation, info, reading = self._frame(lambda: self.channel.read(self.np_random), info)
         reward, terminated = self._reward_and_termination(info)
         terminated = terminated or reading.lost_frames > self.max_lost_frames
         return observation, float(reward), bool(terminated), False, info
@@ -266,6 +266,29 @@ class ServoEnv(gym.Env):
         self.sim.close()
 
     # -- helpers -----------------------------------------------------------------------------
+    _frame_values: dict[str, Any] | None = None  # the values of the frame being read, or None
+
+    def _per_frame(self, key: str, compute: Callable[[], Any]) -> Any:
+        """``compute()``, a function of the simulator state, evaluated once per frame while
+        :meth:`_frame` reads the sensor and makes the observation (nothing moves in between:
+        the sensor and the task's true error share one pose); outside a frame, every call
+        evaluates it."""
+        values = self._frame_values
+        if values is None:
+            return compute()
+        if key not in values:
+            values[key] = compute()
+        return values[key]
+
+    def _frame(self, read: Callable[[], Reading], info: dict) -> tuple[Any, dict, Reading]:
+        """:meth:`_finish` of the channel's ``read()``: the scope of :meth:`_per_frame`, whose
+        values are dropped when it ends."""
+        self._frame_values = {}
+        try:
+            return self._finish(info, read())
+        finally:
+            self._frame_values = None
+
     _REQUIRED_INFO = ("is_success", "error_true", "error_measured", "saturated")
 
     def _finish(self, info: dict[str, Any], reading: Reading) -> tuple[Any, dict, Reading]:

@@ -116,6 +116,7 @@ class BoardArmEnv(ServoEnv):
         )
         square = validate.real("board_square", board_square, 0.005, 0.2)
         self.board = Checkerboard(square=square, border=square)
+        self._T_board_centre = pose(np.eye(3), self.board.center)  # the mocap body in the board
         sim = _build_scene(self.board, fovy)
         self.camera = sim.camera_model(CAMERA, int(size[0]), int(size[1]))
         self.arm = SerialArm(sim, _JOINTS)
@@ -158,11 +159,15 @@ class BoardArmEnv(ServoEnv):
     def set_target_pose(self, T_world_board: np.ndarray) -> None:
         """Move the checkerboard to ``T_world_board`` (the board frame of the sensor module)."""
         self.T_world_board = np.asarray(T_world_board, dtype=float).copy()
-        self.sim.set_mocap_pose("board", self.T_world_board @ pose(np.eye(3), self.board.center))
+        self.sim.set_mocap_pose("board", self.T_world_board @ self._T_board_centre)
         self.sim.kinematics()
 
     def true_object_pose(self) -> np.ndarray:
-        """``T^c_o`` of the board in the (OpenCV) camera frame, from the simulator."""
+        """``T^c_o`` of the board in the (OpenCV) camera frame, from the simulator (once per
+        frame: :meth:`~vsenvs.envs.base.ServoEnv._per_frame`)."""
+        return self._per_frame("T_c_o", self._board_in_camera).copy()
+
+    def _board_in_camera(self) -> np.ndarray:
         return inverse(self.sim.camera_pose(CAMERA)) @ self.T_world_board
 
     # -- the shared part of the task ---------------------------------------------------------

@@ -15,7 +15,16 @@ import gymnasium as gym
 import numpy as np
 
 from controllers import validate
-from controllers.geometry import euler_xyz, exp_so3, inverse, log_so3, pbvs_error, pose, rot_xyz
+from controllers.geometry import (
+    euler_xyz,
+    exp_so3,
+    inverse,
+    log_so3,
+    norm,
+    pbvs_error,
+    pose,
+    rot_xyz,
+)
 from controllers.pbvs import PBVS_ACTION_SCALE
 from vsenvs.envs.board import (
     CAMERA,
@@ -241,9 +250,9 @@ class PBVSArmEnv(BoardArmEnv):
 
     def _observe(self, reading: Reading) -> tuple[np.ndarray, dict[str, Any]]:
         y_true = self.true_error()
-        t_err, r_err = float(np.linalg.norm(y_true[:3])), float(np.linalg.norm(y_true[3:]))
+        t_err, r_err = norm(y_true[:3]), norm(y_true[3:])
         if self.error_coordinates == "euler":  # |t_E| as above; the rotation angle of R_E
-            r_err = float(np.linalg.norm(log_so3(rot_xyz(y_true[3:]))))
+            r_err = norm(log_so3(rot_xyz(y_true[3:])))
         info = {
             "is_success": t_err < self.tolerance[0] and r_err < self.tolerance[1],
             "error_true": y_true,
@@ -251,11 +260,11 @@ class PBVSArmEnv(BoardArmEnv):
             "translation_error": t_err,
             "rotation_error": r_err,
         }
-        return np.clip(reading.value, -_Y_BOUND, _Y_BOUND).astype(np.float32), info
+        return reading.value, info  # clipped into the Box and cast by the template's project
 
     def _reward_and_termination(self, info: dict[str, Any]) -> tuple[float, bool]:
         success = self.terminate_on_success and info["is_success"]
-        return -float(np.linalg.norm(info["error_true"])), success or info["at_joint_limit"]
+        return -norm(info["error_true"]), success or info["at_joint_limit"]
 
 
 class PBVSArmTrackingEnv(PBVSArmEnv):

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from controllers.geometry import exp_so3, inverse, pose
+from controllers.geometry import exp_so3, inverse, norm, pose
 from vsenvs.sim import Simulation
 
 __all__ = [
@@ -213,24 +213,24 @@ class SerialArm:
     def servo(self, twist: np.ndarray, duration: float, site: str) -> ServoReport:
         """Execute the body twist ``twist = (v, w)`` (m/s, rad/s) of ``site`` for ``duration`` s."""
         twist = np.asarray(twist, dtype=float)
-        if twist.shape != (6,) or not np.all(np.isfinite(twist)):
+        if twist.shape != (6,) or not np.isfinite(twist).all():
             raise ValueError(f"twist must be a finite (6,) vector, got {twist!r}")
         if not duration > 0:
             raise ValueError(f"duration must be positive, got {duration}")
         i = self._site_id(site)
-        T0 = self.site_pose(site)
+        T0 = self.sim.site_pose_at(i)
         q0 = self.sim.data.qpos[self._qpos].copy()
         commanded = _displacement(twist, duration)
         budget = self.speed_limits * duration
         fraction, scale = 1.0, 1.0
         step = self._newton(i, T0 @ commanded, q0, duration, duration * twist)
-        peak = float(np.max(np.abs(step) / budget))
+        peak = float((np.abs(step) / budget).max())
         if peak > 1.0:  # the farthest point D(s) of the path at the speed limits: peak(s) = 1
             for _ in range(_PATH_SEARCHES):
                 fraction /= peak
                 goal = T0 @ _displacement(twist, fraction * duration)
                 step = self._newton(i, goal, q0, duration, None)
-                peak = float(np.max(np.abs(step) / budget))
+                peak = float((np.abs(step) / budget).max())
                 if abs(peak - 1.0) < _NEWTON_TOLERANCE:
                     break
         if peak > 1.0:  # not settled in _PATH_SEARCHES: the straight line, slowed uniformly
@@ -245,11 +245,11 @@ class SerialArm:
         self.sim.data.qpos[self._qpos] = q0 + step
         self.sim.data.qvel[self._dof] = step / duration
         self.sim.kinematics(duration)
-        achieved = inverse(T0) @ self.site_pose(site)
+        achieved = inverse(T0) @ self.sim.site_pose_at(i)
         residual = inverse(commanded) @ achieved
         rotation = np.zeros(3)
         mujoco.mju_subQuat(rotation, _quat(residual[:3, :3]), _IDENTITY_QUAT)
-        error = np.array([np.linalg.norm(residual[:3, 3]), np.linalg.norm(rotation)])
+        error = np.array([norm(residual[:3, 3]), norm(rotation)])
         return ServoReport(commanded, achieved, error, fraction * scale, hit)
 
     def solve_ik(
@@ -260,9 +260,10 @@ class SerialArm:
         at the solution (or where the search stopped): call it during resets only."""
         self.set_configuration(q0)  # validates q0; every later q is clipped into the limits
         q, i = self.q, self._site_id(site)
+        target = T_world_site[:3, 3], _quat(T_world_site[:3, :3])
         for _ in range(iterations):
-            error = self._body_error(i, T_world_site)
-            if np.max(np.abs(error)) < 1e-9:
+            error = self._body_error(i, *target)
+            if np.abs(error).max() < 1e-9:
                 return q
             R = self.sim.data.site_xmat[i].reshape(3, 3)
             step = np.linalg.lstsq(self._body_jacobian(i, R), error, rcond=None)[0]
@@ -282,30 +283,31 @@ class SerialArm:
         (``duration * twist`` for the commanded end point); the arm must be at ``q0`` then.
         The arm is left at the solution; the caller moves it to its final joints.
         """
-        data = self.sim.data
+        data, target = self.sim.data, (goal[:3, 3], _quat(goal[:3, :3]))
         if first is None:
             data.qpos[self._qpos] = q0
             self.sim.kinematics()
-            first = self._body_error(site, goal)
-        error, step = first, np.zeros_like(q0)
+            first = self._body_error(site, *target)
+        error, step = first, np.zeros(q0.shape)
         for _ in range(_NEWTON_STEPS):
-            if np.max(np.abs(error)) < _NEWTON_TOLERANCE:
+            if np.abs(error).max() < _NEWTON_TOLERANCE:
                 break
             R = data.site_xmat[site].reshape(3, 3)
             step += self.rate_map(self._body_jacobian(site, R), error / duration) * duration
             data.qpos[self._qpos] = q0 + step
             self.sim.kinematics()
-            error = self._body_error(site, goal)
+            error = self._body_error(site, *target)
         return step
 
-    def _body_error(self, site: int, goal: np.ndarray) -> np.ndarray:
-        """Body motion ``(R^T (p* - p), log(R^T R*))`` from the site's pose to ``goal``."""
-        data, quat, goal_quat = self.sim.data, self._quat, np.empty(4)
-        mujoco.mju_mat2Quat(quat, data.site_xmat[site])
-        mujoco.mju_mat2Quat(goal_quat, np.ascontiguousarray(goal[:3, :3]).ravel())
+    def _body_error(self, site: int, position: np.ndarray, quat: np.ndarray) -> np.ndarray:
+        """Body motion ``(R^T (p* - p), log(R^T R*))`` from the site's pose to the goal at
+        ``p* = position`` whose ``R*`` has the unit quaternion ``quat`` (:func:`_quat`, once
+        per goal)."""
+        data, xmat = self.sim.data, self.sim.data.site_xmat[site]
+        mujoco.mju_mat2Quat(self._quat, xmat)
         error = np.empty(6)
-        mujoco.mju_subQuat(error[3:], goal_quat, quat)
-        error[:3] = data.site_xmat[site].reshape(3, 3).T @ (goal[:3, 3] - data.site_xpos[site])
+        mujoco.mju_subQuat(error[3:], quat, self._quat)
+        error[:3] = xmat.reshape(3, 3).T @ (position - data.site_xpos[site])
         return error
 
     def _body_jacobian(self, site: int, R: np.ndarray) -> np.ndarray:

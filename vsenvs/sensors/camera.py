@@ -51,7 +51,7 @@ def mj_to_cv(T_world_mj: np.ndarray) -> np.ndarray:
     it also converts an OpenCV camera pose back to MuJoCo's (to place an MJCF camera).
     """
     T = np.asarray(T_world_mj, dtype=float)
-    if T.shape not in ((3, 3), (4, 4)) or not np.all(np.isfinite(T)):
+    if T.shape not in ((3, 3), (4, 4)) or not np.isfinite(T).all():
         raise ValueError(f"expected a finite 3x3 rotation or 4x4 pose, got shape {T.shape}")
     out = T.copy()
     out[:3, :3] = T[:3, :3] @ MJ_TO_CV

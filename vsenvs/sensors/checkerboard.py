@@ -34,6 +34,7 @@ turns either into ``T_c_o``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -64,6 +65,7 @@ _WHOLE_IMAGE_FLAGS = (
 #: rendered 640x480 frames of random-action and servoing episodes it never missed a board the
 #: whole-image search found.
 _REGION_GROWTH, _REGION_SQUARES = 0.2, 1.5
+_SQRT2 = math.sqrt(2.0)
 
 
 @dataclass(frozen=True)
@@ -182,7 +184,7 @@ def keypoint_corners(
     if noise_px > 0:
         pixels = pixels + rng.normal(0.0, noise_px, size=pixels.shape)
     pixels = np.rint(pixels)
-    return np.clip(pixels, 0, [camera.width - 1, camera.height - 1])
+    return pixels.clip(0, (camera.width - 1, camera.height - 1))
 
 
 def detect_corners(
@@ -243,7 +245,7 @@ def estimate_pose(
         return None
     pixels = np.asarray(pixels, dtype=float)
     n = board.cols * board.rows
-    if pixels.shape != (n, 2) or not np.all(np.isfinite(pixels)):
+    if pixels.shape != (n, 2) or not np.isfinite(pixels).all():
         raise ValueError(f"pixels must be finite with shape ({n}, 2), got {pixels.shape}")
     try:
         count, rvecs, tvecs, errors = cv2.solvePnPGeneric(
@@ -254,10 +256,10 @@ def estimate_pose(
     if count == 0:
         return None
     T_c_o = pose(cv2.Rodrigues(rvecs[0])[0], tvecs[0].ravel())
-    if not np.all(np.isfinite(T_c_o)) or T_c_o[2, 3] <= 0:
+    if not np.isfinite(T_c_o).all() or T_c_o[2, 3] <= 0:
         return None
     # OpenCV's error is the RMS per coordinate: sqrt(2) times the RMS per corner.
-    return T_c_o if np.sqrt(2.0) * float(errors[0, 0]) <= max_rms_px else None
+    return T_c_o if _SQRT2 * float(errors[0, 0]) <= max_rms_px else None
 
 
 def _find_grid(gray: np.ndarray, board: Checkerboard, flags: int) -> np.ndarray | None:
