@@ -10,7 +10,8 @@ order, each over all ``y`` (steady state, as in a control loop); with ``--interl
 order is shuffled for every ``y`` (every call starts with caches used by another solver). Each
 ``(solver, y)`` time is the median over the repeats. A last row
 times the exact solver warm-started from the previous support along a linearised closed loop
-(``y <- y - tau eta Ad_{H^-1} w*``, CAM-a), as :class:`controllers.PBVSMFPT` runs it.
+(``y <- y - tau eta Ad_{H^-1} w*``, CAM-a): on this noise-free path the warm start pays; in the
+env's loop, with PnP noise, it does not (:class:`controllers.PBVSMFPT` starts cold).
 The table reports median and p90 time, the ratio of medians to the exact solver, and the
 largest disagreement in the objective ``|w*|^2`` with the exact solver.
 """

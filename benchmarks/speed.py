@@ -494,7 +494,7 @@ def target_table(rows: dict, split: dict, step_rtf: float, period: float) -> lis
         "physics + servo/IK": f"{keypoints['updates_per_step']:.1f} kinematic updates per step; "
         "the rest is the Newton IK in Python",
         "PnP": "Rodrigues, the pose checks and the reprojection test around the solver call",
-        "controller": "predict's checks, Omega(y) and the warm-started solve",
+        "controller": "predict's checks, Omega(y) and the solve, in caches the env step shared",
     }
     for label, value, floor in _parts(keypoints):
         checks.append((f"PBVS {label} / its floor", value / floor, 2.0, False, "x", reasons[label]))

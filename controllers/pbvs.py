@@ -52,8 +52,7 @@ class PBVSMFPT(Policy):
         xyz_bounds: bounds on the hand-eye translation (x, y, z), m, same shapes.
         eta: gain of Eq. (30), 1/s (> 0). Remark 4: keep ``eta * control_period`` below ~1.5.
         action_scale: physical units per unit action, ``(6,)`` (m/s, rad/s).
-        solver: ``"exact"`` (Wolfe's algorithm, warm-started from the previous step's
-            support, kept as the per-env memory) or a ``qpsolvers`` backend name, which solves
+        solver: ``"exact"`` (Wolfe's algorithm) or a ``qpsolvers`` backend name, which solves
             Eq. (36) in the lifted sparse form.
         error_coordinates: the coordinates of the observed ``y`` (docs/paper000.md §1.4):
             ``"log"`` (``(R_E^T t_E, log R_E)``, the Lyapunov identity holds globally) or
@@ -172,9 +171,10 @@ class PBVSMFPT(Policy):
         return w, np.flatnonzero(xi > 0.0)
 
     def command(self, observation: np.ndarray, memory: Any) -> tuple[np.ndarray, Any]:
-        """Flange body twist ``v = -eta w*`` (m/s, rad/s); memory: the support of ``w*``."""
-        w, support = self.min_norm_direction(np.asarray(observation, dtype=float), memory)
-        return -self.eta * w, support
+        """Flange body twist ``v = -eta w*`` (m/s, rad/s). Static: a warm start from the
+        previous step's support made the closed loop's solves slower (the supports hold one
+        to four points and the noisy measurement changes them), so every step starts cold."""
+        return -self.eta * self.min_norm_direction(np.asarray(observation, dtype=float))[0], memory
 
 
 class PBVSGradient(Policy):

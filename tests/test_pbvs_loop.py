@@ -107,7 +107,7 @@ def test_batched_predict_and_episode_start():
     policy, _ = mfpt("MFPT-1")
     ys = np.random.default_rng(13).normal(size=(4, 6)) * 0.2
     actions, state = policy.predict(ys)
-    assert actions.shape == (4, 6) and actions.dtype == np.float32 and len(state) == 4
+    assert actions.shape == (4, 6) and actions.dtype == np.float32 and state is None  # static
     for y, a in zip(ys, actions, strict=True):
         assert np.allclose(policy.predict(y)[0], a)
     assert np.allclose(policy.predict(ys, state, episode_start=np.ones(4, bool))[0], actions)
