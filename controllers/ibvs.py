@@ -16,7 +16,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from controllers.geometry import exp_so3, hat, principal_axes
+from controllers.geometry import exp_so3, hat, norm, principal_axes
 from controllers.policy import Policy, env_attribute
 from controllers.validate import boolean, choice, integer, real
 
@@ -75,12 +75,6 @@ def _interaction(pts: np.ndarray) -> np.ndarray:
     L[:, 1, 3], L[:, 1, 5] = z, -x
     L[:, 2, 3], L[:, 2, 4] = -y, x
     return L.reshape(3 * len(pts), 6)
-
-
-def _norm(x: np.ndarray) -> float:
-    """``||x||`` of a vector as ``np.linalg.norm`` computes it (``sqrt(x . x)``), without its
-    dispatch (this runs several times per command)."""
-    return math.sqrt(x.dot(x))
 
 
 def sampled_input_matrix(omega: np.ndarray, T: float) -> np.ndarray:
@@ -151,8 +145,8 @@ def project_error(s: np.ndarray, s_star: np.ndarray, alpha_floor: float = 1e-9) 
     L = _interaction(pts)
     nu1 = np.linalg.lstsq(L, e, rcond=None)[0]
     e_I = L @ nu1
-    norm_I = _norm(e_I)
-    alpha = _norm(e) / norm_I if norm_I > alpha_floor else 1.0
+    norm_I = norm(e_I)
+    alpha = norm(e) / norm_I if norm_I > alpha_floor else 1.0
     return ProjectedError(nu1, e_I, e - e_I, alpha)
 
 
@@ -265,9 +259,9 @@ def velocity_limit_gain(nu1: np.ndarray, v_max: float, w_max: float) -> float:
     nu1 = np.asarray(nu1, dtype=float)
     gain = np.inf
     for part, limit in ((nu1[:3], v_max), (nu1[3:], w_max)):
-        norm = _norm(part)
-        if norm > 0:
-            gain = min(gain, limit / norm)
+        size = norm(part)
+        if size > 0:
+            gain = min(gain, limit / size)
     return gain
 
 
@@ -286,7 +280,7 @@ def lyapunov_gain(
     if not (math.isfinite(alpha) and alpha >= 1.0 - 1e-12):
         raise ValueError(f"alpha = |e|/|e_I| must be >= 1, got {alpha!r}")
     nu1 = np.asarray(nu1, dtype=float)
-    descent = landing / (T * (1.0 + alpha * _norm(nu1[3:])))
+    descent = landing / (T * (1.0 + alpha * norm(nu1[3:])))
     return min(descent, velocity_limit_gain(nu1, v_max, w_max))
 
 
@@ -341,7 +335,7 @@ class _IBVSPolicy(Policy):
         """Camera body twist ``(v, w)`` (m/s, rad/s) for one observation (Eq. (25))."""
         v_max, w_max = (float(x) for x in np.asarray(observation["velocity_limits"]))
         proj = project_error(observation["features"], observation["target"], self.alpha_floor)
-        e_M = _norm(proj.e_I + proj.e_N) / np.sqrt(self.n_points)
+        e_M = norm(proj.e_I + proj.e_N) / np.sqrt(self.n_points)
         return -self.gain(proj, e_M, v_max, w_max) * proj.nu1, memory
 
 

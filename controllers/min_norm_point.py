@@ -172,9 +172,7 @@ def min_norm_point_qp(
 def _start_indices(start: Sequence[int] | None, n: int) -> list[int]:
     if start is None:
         return []
-    idx = np.asarray(start, dtype=int).ravel()
-    if idx.size > 1 and not (idx[1:] > idx[:-1]).all():  # a support is sorted and unique already
-        idx = np.unique(idx)
+    idx = np.unique(np.asarray(start, dtype=int).ravel())
     if idx.size and (idx[0] < 0 or idx[-1] >= n):
         raise ValueError(f"start indices must lie in [0, {n}), got {idx.tolist()}")
     return idx.tolist()
@@ -265,8 +263,8 @@ def _warm_corral(
     P: np.ndarray, sq: np.ndarray, start: list[int], scale2: float
 ) -> tuple[list[int], np.ndarray, np.ndarray]:
     """Initial corral, weights and point: the warm-start points if their affine minimiser is
-    a convex combination, else the point of least norm (a cold start: starting from the
-    warm-start point of least norm instead made the control loop's solves 2x slower)."""
+    a convex combination, else the point of least norm: a cold start (starting from the
+    warm-start point of least norm instead made a failed warm start 2x slower than none)."""
     if len(start) > 1:
         Q = P.take(start, axis=0)
         alpha = _affine_minimiser(Q, scale2)

@@ -67,15 +67,23 @@ def test_contract(env_id):
     env.close()
 
 
-@pytest.mark.parametrize("env_id", vsenvs.ENV_IDS)
+_INTERNAL_NAMES = ("plant", "sim", "frame_ok", "action_scale", "servo_site", "no_such_kwarg")
+#: Internal names that are a user kwarg of some env: the cable robot's ``action_scale``.
+_PUBLIC = {("vsenvs/CableRobot-v0", "action_scale")}
+
+
 @pytest.mark.parametrize(
-    "name", ["plant", "sim", "frame_ok", "action_scale", "servo_site", "no_such_kwarg"]
+    ("env_id", "name"),
+    [
+        (env_id, name)
+        for env_id in vsenvs.ENV_IDS
+        for name in _INTERNAL_NAMES
+        if (env_id, name) not in _PUBLIC
+    ],
 )
 def test_an_unknown_kwarg_is_a_type_error_naming_it(env_id, name):
     """Even a kwarg named like an argument the task passes to the template (``plant``,
     ``sim``, ``frame_ok``, the arm rig's ``servo_site`` and ``action_scale``) is unknown to the
-    user-facing constructor (the cable robot's ``action_scale`` is its own kwarg)."""
-    if (env_id, name) == ("vsenvs/CableRobot-v0", "action_scale"):
-        pytest.skip("a kwarg of the cable robot")
+    user-facing constructor."""
     with pytest.raises(TypeError, match=f"unknown kwargs \\['{name}'\\]"):
         gym.make(env_id, **{name: 1})

@@ -315,8 +315,9 @@ class Simulation:
         return float(self.model.opt.timestep)
 
     def step(self, n: int = 1) -> None:
-        """Advance the dynamics by ``n`` physics steps (``mj_step``)."""
-        mujoco.mj_step(self.model, self.data, nstep=int(n))
+        """Advance the dynamics by ``n`` (an int) physics steps (``mj_step``; nothing around
+        it: plants call it once per physics tick)."""
+        mujoco.mj_step(self.model, self.data, n)
 
     def forward(self) -> None:
         """Recompute every derived quantity of the current state (``mj_forward``), time fixed."""

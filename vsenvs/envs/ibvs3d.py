@@ -17,7 +17,7 @@ import gymnasium as gym
 import numpy as np
 
 from controllers import validate
-from controllers.geometry import exp_so3, inverse, pose, principal_axes
+from controllers.geometry import exp_so3, inverse, norm, pose, principal_axes
 from vsenvs.envs.base import SCENE_CAMERA, ServoEnv
 from vsenvs.envs.target_motion import human_like_motion
 from vsenvs.robots.camera_devices import (
@@ -239,7 +239,7 @@ class IBVS3DEnv(ServoEnv):
             radius=MARKER_RADIUS,
             depth_noise=depth_noise,
             check_visibility=check_visibility,
-            true_points=self._current_features,
+            true_points=self._frame_features,
         )
         self.sensor, self.depth_noise = sensor, self.point_camera.depth_noise
         self.check_visibility = self.point_camera.check_visibility
@@ -264,7 +264,6 @@ class IBVS3DEnv(ServoEnv):
         )
         self._object_pose = self.T_goal.copy()
         self._world_points = transform_points(self._object_pose, self.target_features)
-        self._features = self.true_features()  # of this step: refreshed where poses change
         self._target32 = self.target_features.ravel().astype(np.float32)
         self._time = 0.0
 
@@ -273,9 +272,10 @@ class IBVS3DEnv(ServoEnv):
         """``s`` (n, 3): the true points in the current camera frame (m)."""
         return transform_points(inverse(self.plant.T_world_camera), self._world_points)
 
-    def _current_features(self) -> np.ndarray:
-        """:meth:`true_features` of the current step (the sensor's truth), computed once."""
-        return self._features
+    def _frame_features(self) -> np.ndarray:
+        """:meth:`true_features` once per frame, shared by the sensor and the observation
+        (:meth:`~vsenvs.envs.base.ServoEnv._per_frame`)."""
+        return self._per_frame("s", self.true_features)
 
     def object_offset(self, t: float) -> np.ndarray:
         """Object pose in the goal camera frame at episode time ``t`` (s): fixed here."""
@@ -301,29 +301,26 @@ class IBVS3DEnv(ServoEnv):
                 "initial_axis, initial_translation and target_features allow none"
             )
         self.sim.kinematics()
-        self._features = self.true_features()
         return {"initial_rotation": R0, "initial_translation": p0, **self.plant.at_rest()}
 
     def _initial_measurement(self) -> np.ndarray:
-        return self._features  # a point never seen keeps its true position
+        return self.true_features()  # a point never seen keeps its true position
 
     def _advance(self) -> dict[str, Any]:
         self._time += self.control_period
         if self.object_moves:
             self._move_object()
         self.sim.kinematics()
-        self._features = self.true_features()
         return {}
 
     def _observe(self, reading: Reading) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         target, root_n = self.target_features, math.sqrt(self.n_points)
-        e_true, e_meas = (self._features - target).ravel(), (reading.value - target).ravel()
-        e_M_true = math.sqrt(e_true.dot(e_true)) / root_n  # |e| / sqrt(n), as np.linalg.norm
+        e_true = (self._frame_features() - target).ravel()
+        e_meas = (reading.value - target).ravel()
+        e_M_true = norm(e_true) / root_n
         limits = self.plant.velocity_limits()
-        observation = {
-            "features": np.clip(reading.value.ravel(), -FEATURE_BOUND, FEATURE_BOUND).astype(
-                np.float32
-            ),
+        observation = {  # clipped into the Box and cast by the template's project
+            "features": reading.value.ravel(),
             "target": self._target32,
             "velocity_limits": np.array(limits, dtype=np.float32),
         }
@@ -332,7 +329,7 @@ class IBVS3DEnv(ServoEnv):
             "error_true": e_true,
             "error_measured": e_meas,
             "e_M_true": e_M_true,
-            "e_M": math.sqrt(e_meas.dot(e_meas)) / root_n,
+            "e_M": norm(e_meas) / root_n,
             "visible": reading.seen.copy(),
         }
         return observation, info

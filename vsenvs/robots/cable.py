@@ -466,7 +466,7 @@ class CableRobot:
         sources; their own dynamics is not modelled). Stepper motors ramp to the length of the
         step nearest the commanded angle instead (``motor_steps_per_rev``).
         """
-        model, data, dt = self.sim.model, self.sim.data, self.sim.timestep
+        model, dt = self.sim.model, self.sim.timestep
         omega = np.asarray(omega, dtype=float)
         upper = model.tendon_range[:, 1]  # a view: the cables' length limits
         start = upper[self._cables]
@@ -483,7 +483,7 @@ class CableRobot:
             self.motor_angles = angles
         for lengths_k in ramp:
             upper[self._cables] = lengths_k
-            mujoco.mj_step(model, data)  # Simulation.step's call, without its per-tick overhead
+            self.sim.step()
 
 
 def random_motors(rng: np.random.Generator) -> np.ndarray:
