@@ -319,8 +319,10 @@ class IBVS3DEnv(ServoEnv):
         e_meas = (reading.value - target).ravel()
         e_M_true = norm(e_true) / root_n
         limits = self.plant.velocity_limits()
-        observation = {  # clipped into the Box and cast by the template's project
-            "features": reading.value.ravel(),
+        observation = {  # float32 in the Box already: the goal variant builds on it
+            "features": np.clip(reading.value.ravel(), -FEATURE_BOUND, FEATURE_BOUND).astype(
+                np.float32
+            ),
             "target": self._target32,
             "velocity_limits": np.array(limits, dtype=np.float32),
         }

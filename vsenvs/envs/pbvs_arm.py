@@ -260,7 +260,8 @@ class PBVSArmEnv(BoardArmEnv):
             "translation_error": t_err,
             "rotation_error": r_err,
         }
-        return reading.value, info  # clipped into the Box and cast by the template's project
+        # float32 in the Box already: the goal variant builds on it (then project is a no-op)
+        return np.clip(reading.value, -_Y_BOUND, _Y_BOUND).astype(np.float32), info
 
     def _reward_and_termination(self, info: dict[str, Any]) -> tuple[float, bool]:
         success = self.terminate_on_success and info["is_success"]
