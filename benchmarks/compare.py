@@ -49,7 +49,6 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-import controllers
 import vsenvs
 from benchmarks import command_parser
 from benchmarks._evaluation import (
@@ -62,8 +61,7 @@ from benchmarks._evaluation import (
 from benchmarks._provenance import provenance
 from benchmarks.agents import shipped_agents
 from controllers import Policy
-
-LATENCY = "vsenvs.wrappers:ActionLatency"
+from vsenvs.catalog import DECLARATIONS
 
 
 class ZeroAction(Policy):
@@ -82,92 +80,19 @@ def _single_shape(space: gym.Space) -> tuple[int, ...] | dict[str, tuple[int, ..
     return space.shape
 
 
-def _classical() -> dict[str, dict[str, Callable[[gym.Env], Any]]]:
-    return {
-        "vsenvs/PBVSArm-v0": {
-            "MFPT (eta=0.5)": lambda env: controllers.PBVSMFPT.from_env(env, eta=0.5),
-            # The paper's gain is conservative; eta * T = 0.9 stays inside Remark 4's ~1.5.
-            "MFPT (eta=6)": lambda env: controllers.PBVSMFPT.from_env(env, eta=6.0),
-            "Gradient (rho=0.4)": lambda env: controllers.PBVSGradient.from_env(env, rho=0.4),
-        },
-        "vsenvs/PBVSArmTracking-v0": {
-            "MFPT (eta=0.5)": lambda env: controllers.PBVSMFPT.from_env(env, eta=0.5),
-            "Gradient (rho=0.4)": lambda env: controllers.PBVSGradient.from_env(env, rho=0.4),
-        },
-        "vsenvs/CableRobot-v0": {"CableMFPT": lambda env: controllers.CableMFPT.from_env(env)},
-        "vsenvs/IBVS3D-v0": {
-            "Lyapunov gain (Prop. 3)": controllers.IBVSLyapunovGain.from_env,
-            "Classic (lambda=1, sat.)": lambda env: controllers.IBVSClassic.from_env(
-                env, gain=1.0, saturate=True
-            ),
-        },
-        "vsenvs/IBVS3DTracking-v0": {
-            "Lyapunov gain (Prop. 3)": controllers.IBVSLyapunovGain.from_env,
-            "Classic (lambda=1, sat.)": lambda env: controllers.IBVSClassic.from_env(
-                env, gain=1.0, saturate=True
-            ),
-        },
-        "vsenvs/IBVS2DArm-v0": {
-            "IBVS 2-D (lambda=0.5, current Z)": lambda env: controllers.IBVS2DClassic.from_env(
-                env, gain=0.5
-            ),
-        },
-    }
-
-
-#: goal-conditioned variant (vsenvs/goal.py) -> its task. A variant has its task's dynamics,
-#: seeds, success and info, so its agents (SAC + HER) run on the task's nominal environment,
-#: conditions and error key; only the observation (a goal Dict) differs.
-TASK_OF = {
-    "vsenvs/PBVSArmGoal-v0": "vsenvs/PBVSArm-v0",
-    "vsenvs/IBVS3DGoal-v0": "vsenvs/IBVS3D-v0",
-}
-
-#: env id -> policy name -> factory(env) -> an object with SB3's ``predict``. Goal variants
-#: appear only when agents are shipped for them.
+#: env id -> policy name -> factory(env) -> an object with SB3's ``predict``: the classical
+#: laws of its declaration (vsenvs/catalog.py), the zero action and the shipped agents. Goal
+#: variants run on their task's terms and appear only when agents are shipped for them.
 POLICIES: dict[str, dict[str, Callable[[gym.Env], Any]]] = {
-    env_id: {**laws, "zero action": ZeroAction, **shipped_agents(env_id)}
-    for env_id, laws in _classical().items()
-} | {goal: agents for goal in TASK_OF if (agents := shipped_agents(goal))}
-
-#: env id -> kwargs of its nominal environment in this comparison (every condition starts there).
-#: The 3-D IBVS tasks run on the paper's ideal Cartesian device, where the agents were trained;
-#: the iiwa is one of their conditions.
-NOMINAL = {"vsenvs/IBVS3D-v0": {"robot": "ideal"}, "vsenvs/IBVS3DTracking-v0": {"robot": "ideal"}}
-
-#: env id -> condition -> (env kwargs, wrappers), beyond the nominal environment.
-CONDITIONS: dict[str, dict[str, tuple[dict[str, Any], tuple[str, ...]]]] = {
-    "vsenvs/PBVSArm-v0": {
-        "hand-eye CAM-b": ({"hand_eye": "CAM-b"}, ()),
-        "noise x3": ({"noise_px": 0.9}, ()),
-        "latency 1 step": ({}, (LATENCY,)),
-    },
-    "vsenvs/CableRobot-v0": {
-        "radii 8/10/12 mm": ({"pulley_radii": (0.008, 0.010, 0.012)}, ()),
-        "noise x3": ({"position_noise": 0.003}, ()),
-        "latency 1 step": ({}, (LATENCY,)),
-    },
-    "vsenvs/IBVS3D-v0": {
-        "robot iiwa7": ({"robot": "iiwa7"}, ()),
-        "noise x3": ({"depth_noise": 0.03}, ()),
-        "latency 1 step": ({}, (LATENCY,)),
-    },
-    "vsenvs/IBVS3DTracking-v0": {"robot iiwa7": ({"robot": "iiwa7"}, ())},
-    "vsenvs/IBVS2DArm-v0": {
-        "intrinsics +5 %": ({"intrinsics_error": 0.05}, ()),
-        "noise x3": ({"noise_px": 0.9}, ()),
-        "latency 1 step": ({}, (LATENCY,)),
-    },
-}
-
-#: env id -> the scalar info key reported as "error" (m; px for IBVS2DArm); other envs: the
-#: norm of error_true.
-ERROR_KEYS = {
-    "vsenvs/IBVS2DArm-v0": "pixel_error",
-    "vsenvs/PBVSArm-v0": "translation_error",
-    "vsenvs/PBVSArmTracking-v0": "translation_error",
-    "vsenvs/IBVS3D-v0": "e_M_true",
-    "vsenvs/IBVS3DTracking-v0": "e_M_true",
+    d.id: {**{n: p.build for n, p in d.policies.items()}, "zero action": ZeroAction}
+    | shipped_agents(d.id)
+    for d in DECLARATIONS.values()
+    if d.kind != "goal"
+} | {
+    d.id: agents
+    for d in DECLARATIONS.values()
+    if d.kind == "goal"
+    if (agents := shipped_agents(d.id))
 }
 
 #: The protocols: seeds of the nominal runs and of each robustness condition, environments.
@@ -175,13 +100,7 @@ PROTOCOLS = {
     "quick": {
         "nominal": (0, 1),
         "condition": (0,),
-        "envs": (
-            "vsenvs/PBVSArm-v0",
-            "vsenvs/CableRobot-v0",
-            "vsenvs/IBVS3D-v0",
-            "vsenvs/IBVS2DArm-v0",
-        )
-        + tuple(goal for goal in POLICIES if goal in TASK_OF),
+        "envs": tuple(env_id for env_id in POLICIES if DECLARATIONS[env_id].quick),
     },
     "default": {"nominal": tuple(range(5)), "condition": (0, 1), "envs": tuple(POLICIES)},
     "full": {"nominal": tuple(range(20)), "condition": tuple(range(10)), "envs": tuple(POLICIES)},
@@ -202,16 +121,18 @@ def make_jobs(
     jobs = []
     recorded = {"video": str(video)} if video else {}
     for env_id in protocol["envs"]:
-        task = TASK_OF.get(env_id, env_id)
-        key, nominal = ERROR_KEYS.get(task), NOMINAL.get(task, {})
+        task = DECLARATIONS[env_id].task
+        key, nominal = task.error_key, dict(task.nominal)
         for policy, source in ({name: {} for name in POLICIES[env_id]} | (extra or {})).items():
             seeds = protocol["nominal"]
             jobs.append(
                 Job(env_id, policy, seeds, env_kwargs=nominal, error_key=key, **source, **recorded)
             )
-            for name, (kwargs, wrappers) in CONDITIONS.get(task, {}).items():
-                seeds, kwargs = protocol["condition"], {**nominal, **kwargs}
-                jobs.append(Job(env_id, policy, seeds, name, kwargs, wrappers, key, **source))
+            for name, condition in task.conditions.items():
+                seeds, kwargs = protocol["condition"], {**nominal, **condition.kwargs}
+                jobs.append(
+                    Job(env_id, policy, seeds, name, kwargs, condition.wrappers, key, **source)
+                )
     return jobs
 
 
@@ -266,9 +187,10 @@ def plot(results: list[EpisodeResult], out: Path) -> list[Path]:
 
     paths = []
     nominal = [r for r in results if r.condition == "nominal"]
-    for env_id in dict.fromkeys(TASK_OF.get(r.env_id, r.env_id) for r in nominal):
+    task_of = {r.env_id: DECLARATIONS[r.env_id].task.id for r in nominal}
+    for env_id in dict.fromkeys(task_of.values()):
         fig, (ax_s, ax_e) = plt.subplots(1, 2, figsize=(11, 4))
-        runs = [r for r in nominal if TASK_OF.get(r.env_id, r.env_id) == env_id]
+        runs = [r for r in nominal if task_of[r.env_id] == env_id]
         for (_, policy, _), group in _groups(runs).items():
             times = sorted(r.time_to_tolerance for r in group if r.time_to_tolerance is not None)
             period = group[0].control_period

@@ -44,21 +44,12 @@ from benchmarks import command_parser
 from benchmarks._provenance import provenance
 from benchmarks.pbvs import scenario_kwargs
 from controllers import PBVSMFPT, min_norm_point, omega
+from vsenvs.catalog import DECLARATIONS
 from vsenvs.sensors import devices
 
-#: (env ID, kwargs, PPO ratio measured): every task and sensor; PPO on the training sensors.
-ROWS: tuple[tuple[str, dict[str, Any], bool], ...] = (
-    ("vsenvs/PBVSArm-v0", {"sensor": "keypoints"}, True),
-    ("vsenvs/PBVSArm-v0", {"sensor": "image", "image_size": (640, 480)}, False),
-    ("vsenvs/PBVSArmTracking-v0", {"sensor": "keypoints"}, False),
-    ("vsenvs/IBVS2DArm-v0", {"sensor": "keypoints"}, False),
-    ("vsenvs/IBVS2DArm-v0", {"sensor": "image", "image_size": (640, 480)}, False),
-    ("vsenvs/CableRobot-v0", {"sensor": "position"}, True),
-    ("vsenvs/CableRobot-v0", {"sensor": "rgbd"}, False),
-    ("vsenvs/IBVS3D-v0", {"robot": "ideal", "sensor": "points"}, True),
-    ("vsenvs/IBVS3D-v0", {"robot": "iiwa7", "sensor": "points"}, False),
-    ("vsenvs/IBVS3D-v0", {"robot": "ideal", "sensor": "rgbd"}, False),
-    ("vsenvs/IBVS3DTracking-v0", {"robot": "ideal", "sensor": "points"}, False),
+#: (env ID, kwargs, PPO ratio measured): every declared configuration (vsenvs/catalog.py).
+ROWS: tuple[tuple[str, dict[str, Any], bool], ...] = tuple(
+    (d.id, dict(kwargs), ppo) for d in DECLARATIONS.values() for kwargs, ppo in d.speed
 )
 #: Copies per vector env of the training configurations (the rows with PPO).
 VECTOR_SIZES = (1, 8, 64)

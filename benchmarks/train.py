@@ -53,24 +53,16 @@ from vsenvs.agents import (  # noqa: F401
     ScaledTQCPolicy,
     SuccessBonus,
 )
+from vsenvs.catalog import DECLARATIONS
 
 HYPERPARAMS = Path(__file__).parent / "hyperparams"
 #: Where ``train`` writes without ``--ship`` (relative to the working directory).
 SCRATCH = Path("results") / "models"
 ALGOS = ("ppo", "sac", "tqc")
-#: Evaluation conditions per ID: the registered defaults with the fast (analytic) sensors; the
-#: 3-D IBVS task on the ideal Cartesian device of paper 002's simulations. PBVS tracking is
-#: evaluated without the displacement on success (random displacements remain), so that
-#: ``is_success`` at an episode's end means "on target after the last displacement" rather
-#: than "the board moved at the last step".
+#: Evaluation conditions per ID, from each declaration's ``train_kwargs`` (vsenvs/catalog.py):
+#: the registered defaults with the fast (analytic) sensors; IDs without them train no agent.
 EVAL_KWARGS: dict[str, dict[str, Any]] = {
-    "vsenvs/PBVSArm-v0": {"sensor": "keypoints"},
-    "vsenvs/PBVSArmTracking-v0": {"sensor": "keypoints", "displace_on_success": False},
-    "vsenvs/IBVS3DTracking-v0": {"robot": "ideal", "sensor": "points"},
-    "vsenvs/PBVSArmGoal-v0": {"sensor": "keypoints"},
-    "vsenvs/CableRobot-v0": {"sensor": "position"},
-    "vsenvs/IBVS3D-v0": {"robot": "ideal", "sensor": "points"},
-    "vsenvs/IBVS3DGoal-v0": {"robot": "ideal", "sensor": "points"},
+    d.id: dict(d.train_kwargs) for d in DECLARATIONS.values() if d.train_kwargs
 }
 #: First seed of the final evaluation: episodes use seeds FINAL_SEED, FINAL_SEED + 1, ...
 FINAL_SEED = 10_000

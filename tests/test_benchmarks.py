@@ -14,6 +14,7 @@ import pytest
 import vsenvs
 from benchmarks import compare
 from benchmarks._evaluation import wilson_interval
+from vsenvs.catalog import DECLARATIONS, resolve
 
 
 def test_wilson_interval_brackets_the_rate_and_stays_in_unit_interval():
@@ -25,24 +26,29 @@ def test_wilson_interval_brackets_the_rate_and_stays_in_unit_interval():
     np.testing.assert_allclose((lo, hi), (0.3968, 0.8922), atol=1e-4)
 
 
-def test_every_registered_policy_table_entry_names_a_registered_env():
-    assert set(compare.POLICIES) <= set(vsenvs.ENV_IDS)
-    for env_id in compare.CONDITIONS:
-        assert env_id in compare.POLICIES
-    for goal, task in compare.TASK_OF.items():
-        assert goal in vsenvs.ENV_IDS and task in compare.POLICIES
+def test_every_compared_env_is_declared_and_registered():
+    assert set(compare.POLICIES) <= set(vsenvs.ENV_IDS) == set(DECLARATIONS)
+    for declaration in DECLARATIONS.values():
+        assert (declaration.kind == "goal") == (declaration.task_of is not None)
+        assert declaration.task.kind != "goal"
+        if declaration.kind != "goal":
+            assert set(declaration.policies) < set(compare.POLICIES[declaration.id])
+        for spec in declaration.policies.values():
+            assert callable(resolve(spec.target))
+        for condition in declaration.conditions.values():
+            assert all(callable(resolve(wrapper)) for wrapper in condition.wrappers)
 
 
 def test_goal_variant_agents_run_under_their_task_conditions():
-    goals = [goal for goal in compare.POLICIES if goal in compare.TASK_OF]
+    goals = [goal for goal in compare.POLICIES if DECLARATIONS[goal].kind == "goal"]
     assert goals, "no goal-variant agent shipped"
     jobs = compare.make_jobs(compare.PROTOCOLS["quick"])
     for goal in goals:
-        task = compare.TASK_OF[goal]
+        task = DECLARATIONS[goal].task
         conditions = {j.condition: j for j in jobs if j.env_id == goal}
-        assert set(conditions) == {"nominal", *compare.CONDITIONS[task]}
-        assert conditions["nominal"].env_kwargs == compare.NOMINAL.get(task, {})
-        assert conditions["nominal"].error_key == compare.ERROR_KEYS.get(task)
+        assert set(conditions) == {"nominal", *task.conditions}
+        assert conditions["nominal"].env_kwargs == dict(task.nominal)
+        assert conditions["nominal"].error_key == task.error_key
         assert all(name.endswith("+ HER") for name in compare.POLICIES[goal])
 
 

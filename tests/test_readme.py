@@ -35,3 +35,12 @@ def test_the_other_python_examples_run():
             observation, _ = env.reset(seed=0)
             action, _ = namespace["make"](env).predict(observation)
             assert env.action_space.contains(action)
+
+
+def test_the_environment_table_is_the_catalog():
+    from vsenvs.catalog import environment_table
+
+    assert environment_table() in README.read_text(), (
+        "README's environment table differs from vsenvs/catalog.py: paste "
+        "vsenvs.catalog.environment_table()"
+    )

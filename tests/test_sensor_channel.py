@@ -6,27 +6,15 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import vsenvs
+from vsenvs.catalog import DECLARATIONS
 from vsenvs.envs.base import merge_info
 from vsenvs.sensors.camera import CameraModel
 from vsenvs.sensors.channel import Measurement, MeasurementChannel, Realism
 
-#: Every task ID with its sensor noise switched off (and the ideal IBVS device, whose
-#: velocity limits do not depend on the pose, so that whole observations can be compared).
-NOISE_OFF = {
-    "vsenvs/PBVSArm-v0": {"noise_px": 0.0},
-    "vsenvs/PBVSArmTracking-v0": {"noise_px": 0.0, "displacement_rate": 0.0},
-    "vsenvs/CableRobot-v0": {"position_noise": 0.0},
-    "vsenvs/IBVS3D-v0": {"depth_noise": 0.0, "robot": "ideal"},
-    "vsenvs/IBVS3DTracking-v0": {"depth_noise": 0.0, "robot": "ideal"},
-    "vsenvs/IBVS2DArm-v0": {"noise_px": 0.0},
-    "vsenvs/PBVSArmGoal-v0": {"noise_px": 0.0},
-    "vsenvs/IBVS3DGoal-v0": {"depth_noise": 0.0, "robot": "ideal"},
-}
-
-
-def test_every_registered_id_is_covered():
-    assert set(NOISE_OFF) == set(vsenvs.ENV_IDS)
+#: Every ID with its sensor noise switched off (its declaration's ``noise_off``: on IBVS also
+#: the ideal device, whose velocity limits do not depend on the pose, so that whole
+#: observations can be compared).
+NOISE_OFF = {d.id: dict(d.noise_off) for d in DECLARATIONS.values()}
 
 
 def _observations(env_id: str, steps: int, **kwargs) -> list:

@@ -1,0 +1,323 @@
+"""Every environment of the suite, declared once.
+
+A :class:`Declaration` says everything the rest of the project needs to know about an ID:
+how to register it, what it is (paper, kind), how to switch its noise off, which info key is
+its scalar error, its classical policies, the conditions of the comparison, the kwargs agents
+train and are evaluated with, and the sensor configurations the speed benchmark times.
+Registration (``import vsenvs``), ``python -m benchmarks compare | train | speed``, the
+contract tests and the README's environment table read :data:`DECLARATIONS`; no other per-ID
+table exists. Adding an environment is one task module plus one :func:`declare` call here.
+
+The declarations are data (strings and dicts), so importing this module loads no simulator
+and every field pickles (worker processes and Ray tasks rebuild policies from them).
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = [
+    "DECLARATIONS",
+    "Condition",
+    "Declaration",
+    "PolicySpec",
+    "declare",
+    "environment_table",
+    "resolve",
+]
+
+#: The one-period action delay every task's comparison includes (a wrapper, not a kwarg).
+LATENCY = "vsenvs.wrappers:ActionLatency"
+
+
+def resolve(target: str) -> Any:
+    """The object ``"module:attribute.path"`` names (imported on demand)."""
+    module, sep, path = target.partition(":")
+    if not sep:
+        raise ValueError(f"expected 'module:attribute', got {target!r}")
+    value = importlib.import_module(module)
+    for name in path.split("."):
+        value = getattr(value, name)
+    return value
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """A policy by reference: ``resolve(target)(env, **kwargs)`` builds it.
+
+    ``target`` names a factory of SB3's ``predict`` protocol, usually a controller's
+    ``from_env`` (``"controllers:PBVSMFPT.from_env"``).
+    """
+
+    target: str
+    kwargs: Mapping[str, Any] = field(default_factory=dict)
+
+    def build(self, env: Any) -> Any:
+        """The policy for ``env``."""
+        return resolve(self.target)(env, **self.kwargs)
+
+
+@dataclass(frozen=True)
+class Condition:
+    """A named change of the nominal environment: kwargs on top of it, and wrappers
+    (``"module:Class"``, applied innermost first)."""
+
+    kwargs: Mapping[str, Any] = field(default_factory=dict)
+    wrappers: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Declaration:
+    """One environment ID and what every consumer needs of it.
+
+    Attributes:
+        id: the namespaced, versioned Gymnasium ID.
+        entry_point: ``"module:callable"`` building the environment.
+        max_episode_steps: the time limit (Gymnasium's ``TimeLimit``).
+        paper: ``"000"``, ``"001"`` or ``"002"`` (docs/paper*.md), or ``""`` for a task of the
+            classical literature the suite adds (2-D IBVS).
+        kind: ``"regulation"``, ``"tracking"`` or ``"goal"``.
+        summary: plant and sensor in a few words (the README's environment table).
+        noise_off: kwargs that switch every source of measurement noise off.
+        error_key: the scalar ``info`` key reported as the error (``None``: ``|error_true|``).
+        policies: the classical laws, name -> spec (the comparison adds the zero action and
+            the shipped agents).
+        nominal: kwargs of the comparison's nominal environment (conditions start there).
+        conditions: the comparison's named conditions besides the nominal one.
+        train_kwargs: kwargs agents are trained and evaluated with (the fast sensors).
+        quick: part of ``compare --quick``.
+        speed: kwargs of each configuration ``python -m benchmarks speed`` times, and whether
+            PPO is timed on it.
+        task_of: for a goal variant, the task whose dynamics, seeds, success, conditions and
+            error key it shares (its agents are compared on that task's terms).
+        kwargs: registration kwargs (defaults a variant sets on its entry point).
+    """
+
+    id: str
+    entry_point: str
+    max_episode_steps: int
+    paper: str
+    kind: str
+    summary: str
+    noise_off: Mapping[str, Any]
+    error_key: str | None = None
+    policies: Mapping[str, PolicySpec] = field(default_factory=dict)
+    nominal: Mapping[str, Any] = field(default_factory=dict)
+    conditions: Mapping[str, Condition] = field(default_factory=dict)
+    train_kwargs: Mapping[str, Any] = field(default_factory=dict)
+    quick: bool = False
+    speed: tuple[tuple[Mapping[str, Any], bool], ...] = ()
+    task_of: str | None = None
+    kwargs: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def task(self) -> Declaration:
+        """The declaration whose terms this ID is compared on (itself, or its task's)."""
+        return DECLARATIONS[self.task_of] if self.task_of else self
+
+
+#: ID -> its declaration, in the order of the README's table.
+DECLARATIONS: dict[str, Declaration] = {}
+
+
+def declare(**fields: Any) -> Declaration:
+    """Add a :class:`Declaration` to :data:`DECLARATIONS` (an ID is declared once)."""
+    declaration = Declaration(**fields)
+    if declaration.id in DECLARATIONS:
+        raise ValueError(f"{declaration.id} is declared twice")
+    if declaration.kind not in ("regulation", "tracking", "goal"):
+        raise ValueError(f"{declaration.id}: unknown kind {declaration.kind!r}")
+    DECLARATIONS[declaration.id] = declaration
+    return declaration
+
+
+# -- paper 000: PBVS without hand-eye calibration ---------------------------------------------
+_MFPT = "controllers:PBVSMFPT.from_env"
+_GRADIENT = PolicySpec("controllers:PBVSGradient.from_env", {"rho": 0.4})
+_PBVS_SUMMARY = "UR10e, eye-in-hand camera at an *unknown* hand-eye pose, checkerboard + PnP"
+declare(
+    id="vsenvs/PBVSArm-v0",
+    entry_point="vsenvs.envs.pbvs_arm:PBVSArmEnv",
+    max_episode_steps=1000,
+    paper="000",
+    kind="regulation",
+    summary=_PBVS_SUMMARY,
+    noise_off={"noise_px": 0.0},
+    error_key="translation_error",
+    policies={
+        "MFPT (eta=0.5)": PolicySpec(_MFPT, {"eta": 0.5}),
+        # The paper's gain is conservative; eta * T = 0.9 stays inside Remark 4's ~1.5.
+        "MFPT (eta=6)": PolicySpec(_MFPT, {"eta": 6.0}),
+        "Gradient (rho=0.4)": _GRADIENT,
+    },
+    conditions={
+        "hand-eye CAM-b": Condition({"hand_eye": "CAM-b"}),
+        "noise x3": Condition({"noise_px": 0.9}),
+        "latency 1 step": Condition(wrappers=(LATENCY,)),
+    },
+    train_kwargs={"sensor": "keypoints"},
+    quick=True,
+    speed=(({"sensor": "keypoints"}, True), ({"sensor": "image", "image_size": (640, 480)}, False)),
+)
+declare(
+    id="vsenvs/PBVSArmTracking-v0",
+    entry_point="vsenvs.envs.pbvs_arm:PBVSArmTrackingEnv",
+    max_episode_steps=2000,
+    paper="000",
+    kind="tracking",
+    summary=_PBVS_SUMMARY + "; the board is moved during the episode",
+    noise_off={"noise_px": 0.0},
+    error_key="translation_error",
+    policies={"MFPT (eta=0.5)": PolicySpec(_MFPT, {"eta": 0.5}), "Gradient (rho=0.4)": _GRADIENT},
+    # Agents are evaluated without the displacement on success (random ones remain), so that
+    # is_success at an episode's end means "on target after the last displacement".
+    train_kwargs={"sensor": "keypoints", "displace_on_success": False},
+    speed=(({"sensor": "keypoints"}, False),),
+)
+
+# -- paper 001: model-free cable robot control -------------------------------------------------
+declare(
+    id="vsenvs/CableRobot-v0",
+    entry_point="vsenvs.envs.cable_robot:CableRobotEnv",
+    max_episode_steps=1000,
+    paper="001",
+    kind="regulation",
+    summary=(
+        "ball on three cables, motors at unknown places with unknown pulley radii, RGB-D ball "
+        "detection"
+    ),
+    noise_off={"position_noise": 0.0},
+    policies={"CableMFPT": PolicySpec("controllers:CableMFPT.from_env")},
+    conditions={
+        "radii 8/10/12 mm": Condition({"pulley_radii": (0.008, 0.010, 0.012)}),
+        "noise x3": Condition({"position_noise": 0.003}),
+        "latency 1 step": Condition(wrappers=(LATENCY,)),
+    },
+    train_kwargs={"sensor": "position"},
+    quick=True,
+    speed=(({"sensor": "position"}, True), ({"sensor": "rgbd"}, False)),
+)
+
+# -- paper 002: sampled-data IBVS with 3-D features --------------------------------------------
+_IBVS_POLICIES = {
+    "Lyapunov gain (Prop. 3)": PolicySpec("controllers:IBVSLyapunovGain.from_env"),
+    "Classic (lambda=1, sat.)": PolicySpec(
+        "controllers:IBVSClassic.from_env", {"gain": 1.0, "saturate": True}
+    ),
+}
+_IBVS_SUMMARY = (
+    "LBR iiwa 7 (or the ideal Cartesian device), eye-in-hand RGB-D camera, 3-D point features"
+)
+_IDEAL = {"robot": "ideal", "sensor": "points"}
+declare(
+    id="vsenvs/IBVS3D-v0",
+    entry_point="vsenvs.envs.ibvs3d:IBVS3DEnv",
+    max_episode_steps=800,
+    paper="002",
+    kind="regulation",
+    summary=_IBVS_SUMMARY,
+    noise_off={"depth_noise": 0.0, "robot": "ideal"},
+    error_key="e_M_true",
+    policies=_IBVS_POLICIES,
+    # The agents trained on the paper's ideal Cartesian device; the iiwa is a condition.
+    nominal={"robot": "ideal"},
+    conditions={
+        "robot iiwa7": Condition({"robot": "iiwa7"}),
+        "noise x3": Condition({"depth_noise": 0.03}),
+        "latency 1 step": Condition(wrappers=(LATENCY,)),
+    },
+    train_kwargs=_IDEAL,
+    quick=True,
+    speed=(
+        (_IDEAL, True),
+        ({"robot": "iiwa7", "sensor": "points"}, False),
+        ({"robot": "ideal", "sensor": "rgbd"}, False),
+    ),
+)
+declare(
+    id="vsenvs/IBVS3DTracking-v0",
+    entry_point="vsenvs.envs.ibvs3d:IBVS3DTrackingEnv",
+    max_episode_steps=960,
+    paper="002",
+    kind="tracking",
+    summary=_IBVS_SUMMARY + "; the object follows a scripted human-like motion",
+    noise_off={"depth_noise": 0.0, "robot": "ideal"},
+    error_key="e_M_true",
+    policies=_IBVS_POLICIES,
+    nominal={"robot": "ideal"},
+    conditions={"robot iiwa7": Condition({"robot": "iiwa7"})},
+    train_kwargs=_IDEAL,
+    speed=((_IDEAL, False),),
+)
+
+# -- classical 2-D IBVS on the rig of paper 000 -------------------------------------------------
+declare(
+    id="vsenvs/IBVS2DArm-v0",
+    entry_point="vsenvs.envs.ibvs2d_arm:IBVS2DArmEnv",
+    max_episode_steps=500,
+    paper="",
+    kind="regulation",
+    summary=(
+        "the UR10e rig of the PBVS task with a calibrated hand-eye pose; the checkerboard's 54 "
+        "corners as normalised image points with depths"
+    ),
+    noise_off={"noise_px": 0.0},
+    error_key="pixel_error",
+    policies={
+        "IBVS 2-D (lambda=0.5, current Z)": PolicySpec(
+            "controllers:IBVS2DClassic.from_env", {"gain": 0.5}
+        )
+    },
+    conditions={
+        "intrinsics +5 %": Condition({"intrinsics_error": 0.05}),
+        "noise x3": Condition({"noise_px": 0.9}),
+        "latency 1 step": Condition(wrappers=(LATENCY,)),
+    },
+    quick=True,
+    speed=(
+        ({"sensor": "keypoints"}, False),
+        ({"sensor": "image", "image_size": (640, 480)}, False),
+    ),
+)
+
+# -- goal-conditioned variants (vsenvs/goal.py), for SB3's HER ---------------------------------
+declare(
+    id="vsenvs/PBVSArmGoal-v0",
+    entry_point="vsenvs.goal:PBVSArmGoalEnv",
+    max_episode_steps=1000,
+    paper="000",
+    kind="goal",
+    summary="PBVSArm with observation / achieved_goal / desired_goal",
+    noise_off={"noise_px": 0.0},
+    train_kwargs={"sensor": "keypoints"},
+    quick=True,
+    task_of="vsenvs/PBVSArm-v0",
+)
+declare(
+    id="vsenvs/IBVS3DGoal-v0",
+    entry_point="vsenvs.goal:IBVS3DGoalEnv",
+    max_episode_steps=800,
+    paper="002",
+    kind="goal",
+    summary="IBVS3D with observation / achieved_goal / desired_goal",
+    noise_off={"depth_noise": 0.0, "robot": "ideal"},
+    train_kwargs=_IDEAL,
+    quick=True,
+    task_of="vsenvs/IBVS3D-v0",
+)
+
+
+def environment_table() -> str:
+    """The README's environment table (Markdown), rendered from :data:`DECLARATIONS`."""
+    rows = [
+        "| environment | paper | kind | plant and sensor | classical policies |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for d in DECLARATIONS.values():
+        laws = sorted({spec.target.split(":")[1].split(".")[0] for spec in d.policies.values()})
+        policies = ", ".join(f"`{law}`" for law in laws) or "— (SB3 + HER agents)"
+        rows.append(f"| `{d.id}` | {d.paper or '—'} | {d.kind} | {d.summary} | {policies} |")
+    return "\n".join(rows) + "\n"
