@@ -108,8 +108,8 @@ def test_channel_first_latency_steps_repeat_the_first_measurement():
 
     channel = MeasurementChannel(count, Realism(latency=0.2, control_period=0.1))
     rng = np.random.default_rng(0)
-    readings = [channel.reset(np.zeros(1), rng).value[0]]
-    readings += [channel.read(rng).value[0] for _ in range(5)]
+    readings = [channel.reset(np.zeros(1), rng, rng).value[0]]
+    readings += [channel.read().value[0] for _ in range(5)]
     assert readings == [0.0, 0.0, 0.0, 1.0, 2.0, 3.0]
 
 

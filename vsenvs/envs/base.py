@@ -11,10 +11,10 @@
   observation and the error are, and what is rewarded and ends an episode.
 
 A step: validate and clip the action (wrong shape, NaN or inf raise ``ValueError``), scale it
-by ``action_scale``, ``plant.act``, the task's :meth:`ServoEnv._advance` (targets that move),
-read the channel, the task's :meth:`ServoEnv._observe`, then
-:meth:`ServoEnv._reward_and_termination`. The ``info`` of a step is the union of what each part
-reports; a key reported by two parts is an error (``RuntimeError``), so no part can overwrite
+by ``action_scale``, ``plant.act``, the :attr:`ServoEnv.disturbance` part's ``advance``
+(what moves the target: a tracking task is its regulation task plus such a part), read the
+channel, the task's :meth:`ServoEnv._observe`, then :meth:`ServoEnv._reward_and_termination`.
+The ``info`` of a step is the union of what each part reports; a key reported by two parts is an error (``RuntimeError``), so no part can overwrite
 another's diagnostics. The template adds ``action_clipped``, ``target_visible`` and
 ``lost_frames`` and ends the episode when more than ``max_lost_frames`` consecutive frames
 were lost. Time limits come from ``register(max_episode_steps=...)``. Every observation is
@@ -48,6 +48,7 @@ import numpy as np
 from controllers import validate
 from vsenvs.sensors.channel import Measurement, MeasurementChannel, Reading, Realism
 from vsenvs.sim import Simulation, has_display
+from vsenvs.streams import Streams
 
 __all__ = [
     "HEADLESS_RENDER_MODES",
@@ -55,6 +56,7 @@ __all__ = [
     "MAX_LATENCY",
     "MIN_CONTROL_PERIOD",
     "SCENE_CAMERA",
+    "Disturbance",
     "Plant",
     "ServoEnv",
     "merge_info",
@@ -79,6 +81,17 @@ class Plant(Protocol):
 
     def act(self, action: np.ndarray, duration: float) -> dict[str, Any]:
         """Execute the physical ``action`` for ``duration`` s; its diagnostics for ``info``."""
+
+
+class Disturbance(Protocol):
+    """A part that moves the target during an episode (its draws from the ``disturbance``
+    stream); each call returns its diagnostics for ``info``."""
+
+    def start(self, env: ServoEnv, rng: np.random.Generator) -> dict[str, Any]:
+        """After the task placed plant and target at a reset."""
+
+    def advance(self, env: ServoEnv, rng: np.random.Generator) -> dict[str, Any]:
+        """After the plant moved, before the sensor measures."""
 
 
 def project(space: gym.Space, value: Any) -> Any:
@@ -185,18 +198,22 @@ class ServoEnv(gym.Env):
         self.sim, self.plant = sim, plant
         self.channel = MeasurementChannel(sensor, self.realism, frame_ok)
 
+    #: The episode's named random streams (:mod:`vsenvs.streams`), spawned at each reset.
+    streams: Streams | None = None
+    #: What moves the target (None: nothing does); a task variant sets it after ``__init__``.
+    disturbance: Disturbance | None = None
+    #: Whether the last observation met the task's tolerance (``info["is_success"]``).
+    succeeded: bool = False
+
     # -- hooks a task implements -------------------------------------------------------------
     @abstractmethod
     def _start_episode(self, options: dict[str, Any] | None) -> dict[str, Any]:
-        """Place plant and target for a new episode (randomness from ``self.np_random``)."""
+        """Place plant and target for a new episode (randomness from ``self.streams``: the
+        start from ``start``, the plant's hidden parameters from ``context``)."""
 
     @abstractmethod
     def _initial_measurement(self) -> np.ndarray:
         """The value the observation holds until the sensor first detects the target."""
-
-    def _advance(self) -> dict[str, Any]:
-        """After the plant moved, before the sensor measures: move what the task moves."""
-        return {}
 
     @abstractmethod
     def _observe(self, reading: Reading) -> tuple[Any, dict[str, Any]]:
@@ -216,20 +233,32 @@ class ServoEnv(gym.Env):
             raise ValueError(
                 f"unknown reset options {sorted(map(repr, options))}: this environment takes none"
             )
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer, type(None))):
+            raise TypeError(f"reset seed must be an int or None, got {seed!r}")
         super().reset(seed=seed)
+        self.streams = Streams.spawn(self.np_random)
         info = {"action_clipped": False}
         merge_info(info, self._start_episode(options), "task's start")
+        if self.disturbance is not None:
+            merge_info(info, self.disturbance.start(self, self.streams.disturbance), "disturbance")
         initial = self._initial_measurement()
-        return self._frame(lambda: self.channel.reset(initial, self.np_random), info)[:2]
+        streams = self.streams
+        return self._frame(
+            lambda: self.channel.reset(initial, streams.noise, streams.dropout), info
+        )[:2]
 
     def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        if self.streams is None:
+            raise RuntimeError(f"{type(self).__name__}.step() before the first reset()")
         normalised, clipped = self.validate_action(action)
         info = {"action_clipped": clipped}
         merge_info(
             info, self.plant.act(normalised * self.action_scale, self.control_period), "plant"
         )
-        merge_info(info, self._advance(), "task's advance")
-        observation, info, reading = self._frame(lambda: self.channel.read(self.np_random), info)
+        if self.disturbance is not None:
+            moved = self.disturbance.advance(self, self.streams.disturbance)
+            merge_info(info, moved, "disturbance")
+        observation, info, reading = self._frame(self.channel.read, info)
         reward, terminated = self._reward_and_termination(info)
         terminated = terminated or reading.lost_frames > self.max_lost_frames
         return observation, float(reward), bool(terminated), False, info
@@ -300,6 +329,7 @@ class ServoEnv(gym.Env):
         missing = [key for key in self._REQUIRED_INFO if key not in info]
         if missing:
             raise RuntimeError(f"{type(self).__name__} did not report info keys {missing}")
+        self.succeeded = bool(info["is_success"])
         if self.render_mode == "human":
             self.sim.show()
         return observation, info, reading

@@ -20,6 +20,7 @@ from controllers import validate
 from controllers.geometry import exp_so3, inverse, pose, ypr_rotation
 from vsenvs.envs.base import SCENE_CAMERA, ServoEnv
 from vsenvs.robots.arm import SerialArm, SiteServo
+from vsenvs.sampling import draw_until
 from vsenvs.sensors.channel import Measurement
 from vsenvs.sensors.checkerboard import Checkerboard, keypoint_corners
 from vsenvs.sensors.devices import BoardCamera
@@ -147,7 +148,7 @@ class BoardArmEnv(ServoEnv):
         T_world_cstar = pose(np.diag([1.0, -1.0, -1.0]), _BOARD_CENTER + [0, 0, _CAMERA_HEIGHT])
         #: Desired object pose in the camera, recorded at the goal (000 §5 protocol).
         self.T_cstar_o = inverse(T_world_cstar) @ self.T_world_board
-        if not self._fully_visible(self.T_cstar_o):
+        if not self.fully_visible(self.T_cstar_o):
             raise ValueError(
                 f"the board does not fit in the image at the goal pose 0.5 m above it: "
                 f"fovy_deg={fovy_deg!r} is too narrow for board_square={board_square!r}"
@@ -184,20 +185,22 @@ class BoardArmEnv(ServoEnv):
                 "the desired camera pose is out of the arm's reach with this hand_eye "
                 "(or board_square)"
             )
-        for _ in range(_MAX_START_DRAWS):
-            E0 = random_displacement(self.np_random, *self.start_displacement)
+
+        def candidate() -> np.ndarray | None:  # the joints of a visible, reachable start
+            E0 = random_displacement(self.streams.start, *self.start_displacement)
             T_c_o = inverse(E0) @ self.T_cstar_o  # E = T^{c*}_c = T^{c*}_o (T^c_o)^{-1}
-            if not self._fully_visible(T_c_o):
-                continue
-            q0 = self.arm.solve_ik("flange", self._flange_for(T_c_o), q_goal)
-            if q0 is not None:
-                break
-        else:
-            raise ValueError(
-                f"no visible, reachable start pose in {_MAX_START_DRAWS} draws: reduce "
-                f"start_translation / start_rotation {self.start_displacement} or board_square "
-                f"{self.board.square}, widen fovy_deg or move the hand_eye"
-            )
+            if not self.fully_visible(T_c_o):
+                return None
+            return self.arm.solve_ik("flange", self._flange_for(T_c_o), q_goal)
+
+        q0 = draw_until(
+            candidate,
+            lambda q: q is not None,
+            _MAX_START_DRAWS,
+            f"visible, reachable start pose: reduce start_translation / start_rotation "
+            f"{self.start_displacement} or board_square {self.board.square}, widen fovy_deg "
+            "or move the hand_eye",
+        )
         self.arm.set_configuration(q0)
         return SiteServo.at_rest()
 
@@ -227,7 +230,8 @@ class BoardArmEnv(ServoEnv):
         """World flange pose that puts the board at ``T_c_o`` in the camera: ``T_wo T_oc H^-1``."""
         return self.T_world_board @ inverse(T_c_o) @ inverse(self.hand_eye)
 
-    def _fully_visible(self, T_c_o: np.ndarray) -> bool:
+    def fully_visible(self, T_c_o: np.ndarray) -> bool:
+        """Every corner at least 5 % of the image inside the frame with the board at ``T_c_o``."""
         pixels = keypoint_corners(T_c_o, self.camera, self.board)
         if pixels is None:
             return False

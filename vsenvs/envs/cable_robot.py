@@ -92,8 +92,8 @@ class CableRobotEnv(ServoEnv):
 
     ## Starting State
 
-    Motors, radii, ``p_start`` and ``p_ref`` as given, or drawn from ``self.np_random``
-    (``"random"``). Drawn points are at least ``region_margin`` m inside every edge of the
+    Motors, radii, ``p_start`` and ``p_ref`` as given, or drawn (``"random"``) from the
+    episode's streams: motors and radii from ``context``, the points from ``start``. Drawn points are at least ``region_margin`` m inside every edge of the
     triangle (3 cm: there the Jacobian entries' ratio ``max|J_ik| / min|J_ik|`` is at most
     61.5, inside the ``beta / alpha = 100`` of Eq. (15) even with radii 1.5 apart; docs/paper001.md
     §2.4) and have ``z`` in ``[0.10, z_m - 0.10]`` m. The ball starts at rest at ``p_start`` with
@@ -236,7 +236,7 @@ class CableRobotEnv(ServoEnv):
     # -- the task ------------------------------------------------------------------------------
     def _start_episode(self, options: dict[str, Any] | None) -> dict[str, Any]:
         del options
-        rng = self.np_random
+        rng = self.streams.context
         motors = random_motors(rng) if isinstance(self._motors, str) else self._motors
         self.plant.set_motors(motors)
         radii = rng.uniform(*RADIUS_RANGE, 3) if isinstance(self._radii, str) else self._radii
@@ -282,7 +282,7 @@ class CableRobotEnv(ServoEnv):
     def _point(self, choice: np.ndarray | str, name: str) -> np.ndarray:
         """A given point checked against the valid region, or one drawn inside it."""
         if isinstance(choice, str):
-            return random_point(self.np_random, self.plant.motors, self.region_margin)
+            return random_point(self.streams.start, self.plant.motors, self.region_margin)
         return _inside_region(choice, name, self.plant.motors)
 
 

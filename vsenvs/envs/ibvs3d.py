@@ -19,7 +19,7 @@ import numpy as np
 from controllers import validate
 from controllers.geometry import exp_so3, inverse, norm, pose, principal_axes
 from vsenvs.envs.base import SCENE_CAMERA, ServoEnv
-from vsenvs.envs.target_motion import human_like_motion
+from vsenvs.envs.target_motion import ScriptedObjectMotion
 from vsenvs.robots.camera_devices import (
     CAMERA,
     VELOCITY_LIMIT_RULES,
@@ -168,9 +168,6 @@ class IBVS3DEnv(ServoEnv):
     * v0: initial version.
     """
 
-    #: Whether :meth:`object_offset` changes with time (else the object is placed at reset only).
-    object_moves = False
-
     def __init__(
         self,
         robot: str = "iiwa7",
@@ -265,7 +262,6 @@ class IBVS3DEnv(ServoEnv):
         self._object_pose = self.T_goal.copy()
         self._world_points = transform_points(self._object_pose, self.target_features)
         self._target32 = self.target_features.ravel().astype(np.float32)
-        self._time = 0.0
 
     # -- named quantities (docs/paper002.md §3.1) ----------------------------------------------
     def true_features(self) -> np.ndarray:
@@ -277,16 +273,18 @@ class IBVS3DEnv(ServoEnv):
         (:meth:`~vsenvs.envs.base.ServoEnv._per_frame`)."""
         return self._per_frame("s", self.true_features)
 
-    def object_offset(self, t: float) -> np.ndarray:
-        """Object pose in the goal camera frame at episode time ``t`` (s): fixed here."""
-        del t
-        return np.eye(4)
+    def place_object(self, offset: np.ndarray) -> None:
+        """Put the object at ``offset`` (4x4) in the goal camera frame (the identity: where
+        its points are ``s*`` from the goal pose)."""
+        self._object_pose = self.T_goal @ offset
+        self._world_points = transform_points(self._object_pose, self.target_features)
+        self.sim.set_mocap_pose(OBJECT, self._object_pose)
+        self.sim.kinematics()
 
     # -- the task ------------------------------------------------------------------------------
     def _start_episode(self, options: dict[str, Any] | None) -> dict[str, Any]:
         del options
-        self._time = 0.0
-        self._move_object()
+        self.place_object(np.eye(4))
         fixed = self._start_is_fixed()
         for _ in range(100):
             R0, p0 = self._draw_start()
@@ -305,13 +303,6 @@ class IBVS3DEnv(ServoEnv):
 
     def _initial_measurement(self) -> np.ndarray:
         return self.true_features()  # a point never seen keeps its true position
-
-    def _advance(self) -> dict[str, Any]:
-        self._time += self.control_period
-        if self.object_moves:
-            self._move_object()
-        self.sim.kinematics()
-        return {}
 
     def _observe(self, reading: Reading) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         target, root_n = self.target_features, math.sqrt(self.n_points)
@@ -351,7 +342,7 @@ class IBVS3DEnv(ServoEnv):
         )
 
     def _draw_start(self) -> tuple[np.ndarray, np.ndarray]:
-        rng = self.np_random
+        rng = self.streams.start
         theta = self.initial_rotation_deg
         theta = rng.uniform(5.0, 30.0) if theta is None else theta
         axis = self.initial_axis
@@ -363,11 +354,6 @@ class IBVS3DEnv(ServoEnv):
             direction = rng.normal(size=3)
             p0 = direction / np.linalg.norm(direction) * rng.uniform(0.02, 0.08)
         return exp_so3(np.deg2rad(theta) * axis), np.array(p0, dtype=float)
-
-    def _move_object(self) -> None:
-        self._object_pose = self.T_goal @ self.object_offset(self._time)
-        self._world_points = transform_points(self._object_pose, self.target_features)
-        self.sim.set_mocap_pose(OBJECT, self._object_pose)
 
     def _enough_points(self, seen: np.ndarray) -> bool:
         return int(seen.sum()) >= self.min_visible_points
@@ -401,8 +387,6 @@ class IBVS3DTrackingEnv(IBVS3DEnv):
     * v0: initial version.
     """
 
-    object_moves = True
-
     def __init__(
         self,
         motion_amplitude: tuple[float, float] = (0.1, 0.35),
@@ -419,14 +403,7 @@ class IBVS3DTrackingEnv(IBVS3DEnv):
             initial_translation=initial_translation,
             **kwargs,
         )
-        amplitude = validate.vector("motion_amplitude", motion_amplitude, (2,), 0.0)
-        self.motion_amplitude = (float(amplitude[0]), float(amplitude[1]))
-        self.motion_speed = validate.real("motion_speed", motion_speed, 0.0, low_open=True)
-        self._centre = self.target_features.mean(axis=0)
-
-    def object_offset(self, t: float) -> np.ndarray:
-        """Object pose in the goal camera frame at ``t`` (s): :func:`human_like_motion`."""
-        return human_like_motion(t, self._centre, self.motion_amplitude, self.motion_speed)
+        self.disturbance = ScriptedObjectMotion(motion_amplitude, motion_speed)
 
 
 def _scene(robot: str, s_star: np.ndarray, colors: np.ndarray) -> Any:

@@ -34,6 +34,7 @@ from vsenvs.envs.board import (
     mounting,
     random_displacement,
 )
+from vsenvs.sampling import draw_until
 from vsenvs.sensors.channel import Measurement, Reading
 
 __all__ = [
@@ -43,6 +44,7 @@ __all__ = [
     "SCENARIOS",
     "XYZ_BOUNDS",
     "PBVSArmEnv",
+    "BoardMotion",
     "PBVSArmTrackingEnv",
     "hand_eye_transform",
 ]
@@ -235,8 +237,8 @@ class PBVSArmEnv(BoardArmEnv):
         if not isinstance(self._hand_eye_spec, str):
             return self._hand_eye_spec
         (a_lo, a_hi), (t_lo, t_hi) = self.hand_eye_bounds
-        xyz = self.np_random.uniform(t_lo, t_hi, 3)
-        alpha, beta, gamma = self.np_random.uniform(a_lo, a_hi, 3)
+        xyz = self.streams.context.uniform(t_lo, t_hi, 3)
+        alpha, beta, gamma = self.streams.context.uniform(a_lo, a_hi, 3)
         return hand_eye_transform(*xyz, alpha, beta, gamma)
 
     def _measure(self, rng: np.random.Generator) -> Measurement:
@@ -275,10 +277,14 @@ class PBVSArmTrackingEnv(PBVSArmEnv):
     (000 §5, tracking experiment, Fig. 6). Everything not listed here is as in
     :class:`PBVSArmEnv`.
 
+    A :class:`BoardMotion` part (``env.unwrapped.disturbance``) moves the board, its draws from
+    the episode's ``disturbance`` stream (so the sensor's settings never change them):
+
     * **Displacements.** When the true error is within ``tolerance`` (1 mm, 0.001 rad), and at
-      random instants (rate ``displacement_rate`` 1/s, from ``self.np_random``), the board is
-      displaced by ``[exp(displacement[1] u), displacement[0] d]`` in its own frame (random unit
-      ``d, u``; redrawn until the board stays fully visible). ``info["target_moved"]`` flags it.
+      random instants (rate ``displacement_rate`` 1/s), the board is displaced by
+      ``[exp(displacement[1] u), displacement[0] d]`` in its own frame (random unit ``d, u``;
+      redrawn until the board stays fully visible, a ``ValueError`` naming ``displacement``
+      after 200 draws). ``info["target_moved"]`` flags it.
     * **Continuous motion.** With ``target_speed = (v_max m/s, w_max rad/s)`` non-zero, the
       board also oscillates: ``T_o(t) = T_o(0) [exp(sin(W t) a_r u'), sin(W t) a_t d']`` with
       ``W = 2 pi / target_period``, ``a_t = v_max / W``, ``a_r = w_max / W``, so its body
@@ -340,6 +346,31 @@ class PBVSArmTrackingEnv(PBVSArmEnv):
         **kwargs: Any,
     ) -> None:
         super().__init__(tolerance=tolerance, terminate_on_success=terminate_on_success, **kwargs)
+        self.disturbance = BoardMotion(
+            displacement, displacement_rate, target_speed, target_period, displace_on_success
+        )
+
+    @property
+    def target_error_rate(self) -> float:
+        """``s_max`` (1/s, mixed units like ``y``): bound on ``|dy/dt|`` caused by the motion."""
+        v, w = self.disturbance.target_speed
+        return float(np.hypot(v + np.linalg.norm(self.T_cstar_o[:3, 3]) * w, w))
+
+
+class BoardMotion:
+    """The board's motion in the tracking experiment (000 §5, Fig. 6), a disturbance part of
+    :class:`~vsenvs.envs.board.BoardArmEnv` (:class:`PBVSArmTrackingEnv` documents it):
+    random displacements (on success and at random instants) of an anchor pose, about which
+    the board oscillates. Draws come from the episode's ``disturbance`` stream."""
+
+    def __init__(
+        self,
+        displacement: tuple[float, float],
+        displacement_rate: float,
+        target_speed: tuple[float, float],
+        target_period: float,
+        displace_on_success: bool,
+    ) -> None:
         d = validate.vector("displacement", displacement, (2,), 0.0)
         self.displacement = (float(d[0]), float(d[1]))
         self.displacement_rate = validate.real("displacement_rate", displacement_rate, 0.0)
@@ -350,48 +381,35 @@ class PBVSArmTrackingEnv(PBVSArmEnv):
         self._anchor = np.eye(4)
         self._steps = 0  # control periods since the reset: the motion's clock t = steps * tau
         self._motion = np.zeros((2, 3))
-        self._succeeded = False
 
-    @property
-    def target_error_rate(self) -> float:
-        """``s_max`` (1/s, mixed units like ``y``): bound on ``|dy/dt|`` caused by the motion."""
-        v, w = self.target_speed
-        return float(np.hypot(v + np.linalg.norm(self.T_cstar_o[:3, 3]) * w, w))
-
-    def _start_episode(self, options: dict[str, Any] | None) -> dict[str, Any]:
-        info = super()._start_episode(options)
-        self._anchor = self.T_world_board.copy()
+    def start(self, env: BoardArmEnv, rng: np.random.Generator) -> dict[str, Any]:
+        """Anchor at the board's start pose; the oscillation's directions ``d', u'``."""
+        self._anchor = env.T_world_board.copy()
         self._steps = 0
-        directions = self.np_random.normal(size=(2, 3))
+        directions = rng.normal(size=(2, 3))
         self._motion = directions / np.linalg.norm(directions, axis=1, keepdims=True)
-        return {**info, "target_moved": False}
+        return {"target_moved": False}
 
-    def _observe(self, reading: Reading) -> tuple[np.ndarray, dict[str, Any]]:
-        observation, info = super()._observe(reading)
-        self._succeeded = info["is_success"]
-        return observation, info
-
-    def _advance(self) -> dict[str, Any]:
+    def advance(self, env: BoardArmEnv, rng: np.random.Generator) -> dict[str, Any]:
         """Random displacement (after success or at a random instant), then the oscillation."""
-        chance = 1.0 - np.exp(-self.displacement_rate * self.control_period)
-        on_success = self.displace_on_success and self._succeeded
-        moved = bool(on_success or self.np_random.random() < chance)
+        chance = 1.0 - np.exp(-self.displacement_rate * env.control_period)
+        on_success = self.displace_on_success and env.succeeded
+        moved = bool(on_success or rng.random() < chance)
         if moved:
-            self._anchor = self._displaced_anchor()
+            T_c_world = inverse(env.sim.camera_pose(CAMERA))
+            self._anchor = draw_until(
+                lambda: self._anchor @ random_displacement(rng, *self.displacement),
+                lambda anchor: env.fully_visible(T_c_world @ anchor),
+                _MAX_DRAWS,
+                f"board displacement {self.displacement} (m, rad) that keeps the board in "
+                "view (reduce displacement)",
+            )
         self._steps += 1
         W = 2.0 * np.pi / self.target_period
-        s = np.sin(W * self._steps * self.control_period)
+        s = np.sin(W * self._steps * env.control_period)
         (v, w), (d, u) = self.target_speed, self._motion
-        self.set_target_pose(self._anchor @ pose(exp_so3(s * w / W * u), s * v / W * d))
+        env.set_target_pose(self._anchor @ pose(exp_so3(s * w / W * u), s * v / W * d))
         return {"target_moved": moved}
-
-    def _displaced_anchor(self) -> np.ndarray:
-        T_c_world = inverse(self.sim.camera_pose(CAMERA))
-        for _ in range(_MAX_DRAWS):
-            anchor = self._anchor @ random_displacement(self.np_random, *self.displacement)
-            if self._fully_visible(T_c_world @ anchor):
-                return anchor
-        return self._anchor
 
 
 def _check_bounds(bounds: Any) -> tuple[tuple[float, float], tuple[float, float]]:

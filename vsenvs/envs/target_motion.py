@@ -1,16 +1,21 @@
 """The scripted target motion of the 3-D IBVS tracking task (paper 002 §V-D).
 
-A pure function of time, so an episode's target path is reproducible and the same for every
-policy; the object is a disturbance the servo has to reject.
+:func:`human_like_motion` is a pure function of time, so an episode's target path is
+reproducible and the same for every policy; :class:`ScriptedObjectMotion` is the disturbance
+part that plays it on an :class:`~vsenvs.envs.ibvs3d.IBVS3DEnv` (the object is a disturbance
+the servo has to reject).
 """
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
+from controllers import validate
 from controllers.geometry import exp_so3, pose
 
-__all__ = ["human_like_motion"]
+__all__ = ["ScriptedObjectMotion", "human_like_motion"]
 
 
 def human_like_motion(
@@ -32,6 +37,34 @@ def human_like_motion(
     translation, rotation = (phase * a_t) @ _MOVES, (phase * a_r) @ _TURNS
     R = exp_so3(rotation)
     return pose(R, centre - R @ centre + translation)
+
+
+class ScriptedObjectMotion:
+    """Disturbance part: the object at :func:`human_like_motion` of the episode's time, about
+    the centre of its points (it draws nothing).
+
+    Args:
+        amplitude: ``(m, rad)`` of the translations and rotations, >= 0.
+        speed: rate factor (> 0; the script lasts ``43 / speed`` s).
+    """
+
+    def __init__(self, amplitude: tuple[float, float], speed: float) -> None:
+        a = validate.vector("motion_amplitude", amplitude, (2,), 0.0)
+        self.amplitude = (float(a[0]), float(a[1]))
+        self.speed = validate.real("motion_speed", speed, 0.0, low_open=True)
+        self._time = 0.0
+
+    def start(self, env: Any, rng: np.random.Generator) -> dict[str, Any]:
+        del rng
+        self._time = 0.0
+        return {}
+
+    def advance(self, env: Any, rng: np.random.Generator) -> dict[str, Any]:
+        del rng
+        self._time += env.control_period
+        centre = env.target_features.mean(axis=0)
+        env.place_object(human_like_motion(self._time, centre, self.amplitude, self.speed))
+        return {}
 
 
 # (start s, duration s, translation / amplitude, rotation / amplitude) at speed 1.

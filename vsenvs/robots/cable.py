@@ -21,6 +21,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
+from vsenvs.sampling import draw_until
 from vsenvs.sim import Simulation
 
 __all__ = [
@@ -501,13 +502,17 @@ def random_point(rng: np.random.Generator, motors: np.ndarray, margin: float) ->
     """Uniform over the triangle shrunk by ``margin`` (m), ``z`` in ``[0.10, z_m - 0.10]``."""
     z_m = motors[0, 2]
     lo, hi = motors[:, :2].min(axis=0), motors[:, :2].max(axis=0)
-    while True:
-        p = np.append(rng.uniform(lo, hi), rng.uniform(0.10, z_m - 0.10))
-        if np.all(edge_distances(p, motors) > margin):
-            return p
+    return draw_until(
+        lambda: np.append(rng.uniform(lo, hi), rng.uniform(0.10, z_m - 0.10)),
+        lambda p: bool(np.all(edge_distances(p, motors) > margin)),
+        _POINT_DRAWS,
+        f"point {margin} m inside the triangle of the motors {motors.tolist()} (reduce "
+        "region_margin)",
+    )
 
 
 # -- helpers ---------------------------------------------------------------------------------
+_POINT_DRAWS = 10_000  # the triangle's share of its bounding box is 1/2: a margin leaving 1 % fails
 _ASSUMPTIONS = {
     "equal heights z_A = z_B = z_C": lambda M: np.ptp(M[:, 2]) <= FRAME_TOL,
     "x_A = x_B (AB parallel to y, Remark 1)": lambda M: abs(M[0, 0] - M[1, 0]) <= FRAME_TOL,

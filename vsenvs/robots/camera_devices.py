@@ -114,6 +114,7 @@ class IdealCameraDevice(_CameraDevice):
 
     def move(self, twist: np.ndarray, period: float) -> dict[str, Any]:
         self.place(self.T_world_camera @ exp_se3(period * twist))
+        self.sim.kinematics()  # the mocap camera where the pose says (rendered sensors)
         return {}
 
 

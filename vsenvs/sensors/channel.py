@@ -13,8 +13,9 @@ What every sensor shares is applied here, once, for analytic and rendered sensor
   ``lost_frames`` counts consecutive lost frames (the template ends the episode past
   ``max_lost_frames``).
 
-Randomness (the dropout draws) comes from the ``rng`` the environment passes in, so seeded
-episodes repeat; with ``dropout = 0`` nothing is drawn, so the sensor's own stream is unchanged.
+Randomness comes from two of the episode's named streams (:mod:`vsenvs.streams`) given at
+:meth:`MeasurementChannel.reset`: the sensor's noise from ``noise``, the dropout draws from
+``dropout``, so seeded episodes repeat and neither setting shifts the other's draws.
 """
 
 from __future__ import annotations
@@ -115,25 +116,31 @@ class MeasurementChannel:
         self.measure, self.realism = measure, realism
         self.frame_ok = frame_ok or all_seen
         self._queue: deque[Measurement] = deque()
+        self._noise: np.random.Generator | None = None  # the episode's, from each reset
+        self._dropout: np.random.Generator | None = None
         self._held = np.zeros(0)
         self._lost = 0
 
-    def reset(self, initial: np.ndarray, rng: np.random.Generator) -> Reading:
-        """Start an episode: ``initial`` is held until the first detection; first frame."""
+    def reset(
+        self, initial: np.ndarray, noise: np.random.Generator, dropout: np.random.Generator
+    ) -> Reading:
+        """Start an episode with its ``noise`` and ``dropout`` streams: ``initial`` is held
+        until the first detection; returns the first frame's reading."""
+        self._noise, self._dropout = noise, dropout
         self._held = np.array(initial, dtype=float)
         self._lost = 0
-        first = self._deliver(rng)
+        first = self._deliver()
         self._queue = deque([first] * self.realism.latency_steps)
         return self._hold(first)
 
-    def read(self, rng: np.random.Generator) -> Reading:
+    def read(self) -> Reading:
         """Measure now; return the reading of the frame taken ``latency`` ago."""
-        self._queue.append(self._deliver(rng))
+        self._queue.append(self._deliver())
         return self._hold(self._queue.popleft())
 
-    def _deliver(self, rng: np.random.Generator) -> Measurement:
-        frame = self.measure(rng)
-        if self.realism.dropout > 0 and rng.random() < self.realism.dropout:
+    def _deliver(self) -> Measurement:
+        frame = self.measure(self._noise)
+        if self.realism.dropout > 0 and self._dropout.random() < self.realism.dropout:
             return Measurement(frame.value, np.zeros_like(frame.seen, dtype=bool))
         return frame
 
