@@ -14,8 +14,9 @@ A step: validate and clip the action (wrong shape, NaN or inf raise ``ValueError
 by ``action_scale``, ``plant.act``, the :attr:`ServoEnv.disturbance` part's ``advance``
 (what moves the target: a tracking task is its regulation task plus such a part), read the
 channel, the task's :meth:`ServoEnv._observe`, then :meth:`ServoEnv._reward_and_termination`.
-The ``info`` of a step is the union of what each part reports; a key reported by two parts is an error (``RuntimeError``), so no part can overwrite
-another's diagnostics. The template adds ``action_clipped``, ``target_visible`` and
+The ``info`` of a step is the union of what each part reports; a key reported by two parts
+is an error (``RuntimeError``), so no part can overwrite another's diagnostics. The template
+adds ``action_clipped``, ``target_visible`` and
 ``lost_frames`` and ends the episode when more than ``max_lost_frames`` consecutive frames
 were lost. Time limits come from ``register(max_episode_steps=...)``. Every observation is
 projected onto its declared space (:func:`project`), so it lies in ``observation_space``

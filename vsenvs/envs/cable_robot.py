@@ -93,7 +93,8 @@ class CableRobotEnv(ServoEnv):
     ## Starting State
 
     Motors, radii, ``p_start`` and ``p_ref`` as given, or drawn (``"random"``) from the
-    episode's streams: motors and radii from ``context``, the points from ``start``. Drawn points are at least ``region_margin`` m inside every edge of the
+    episode's streams: motors and radii from ``context``, the points from ``start``.
+    Drawn points are at least ``region_margin`` m inside every edge of the
     triangle (3 cm: there the Jacobian entries' ratio ``max|J_ik| / min|J_ik|`` is at most
     61.5, inside the ``beta / alpha = 100`` of Eq. (15) even with radii 1.5 apart; docs/paper001.md
     §2.4) and have ``z`` in ``[0.10, z_m - 0.10]`` m. The ball starts at rest at ``p_start`` with
