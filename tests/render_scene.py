@@ -9,7 +9,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from vsenvs.sensors.camera import CameraModel, mj_to_cv
+from vsenvs.camera import CameraModel, mj_to_cv
 
 
 def scene_xml(bodies: str, eye_pos: str, eye_xyaxes: str, fovy_deg: float) -> str:

@@ -5,8 +5,8 @@ import pytest
 from render_scene import render_rgbd, scene_xml
 
 from controllers.geometry import inverse
+from vsenvs.camera import CameraModel, transform_points
 from vsenvs.sensors.ball import detect_ball, red_excess
-from vsenvs.sensors.camera import CameraModel, transform_points
 
 RADIUS = 0.02
 

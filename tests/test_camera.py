@@ -5,7 +5,7 @@ import pytest
 from render_scene import render_rgbd, scene_xml
 
 from controllers.geometry import inverse, pose, rot_xyz
-from vsenvs.sensors.camera import MJ_TO_CV, CameraModel, blob_depth, mj_to_cv, transform_points
+from vsenvs.camera import MJ_TO_CV, CameraModel, blob_depth, mj_to_cv, transform_points
 
 
 def test_from_fovy_intrinsics():

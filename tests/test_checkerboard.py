@@ -9,7 +9,7 @@ import pytest
 from render_scene import render_rgbd, scene_xml
 
 from controllers.geometry import inverse, log_so3, pose, rot_xyz
-from vsenvs.sensors.camera import CameraModel
+from vsenvs.camera import CameraModel
 from vsenvs.sensors.checkerboard import (
     TEXTURE_PIXELS_PER_SQUARE,
     Checkerboard,

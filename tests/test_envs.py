@@ -3,9 +3,12 @@
 
 from __future__ import annotations
 
+import inspect
+
 import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium.envs.registration import load_env_creator
 
 import vsenvs
 
@@ -68,8 +71,17 @@ def test_contract(env_id):
 
 
 _INTERNAL_NAMES = ("plant", "sim", "frame_ok", "action_scale", "servo_site", "no_such_kwarg")
-#: Internal names that are a user kwarg of some env: the cable robot's ``action_scale``.
-_PUBLIC = {("vsenvs/CableRobot-v0", "action_scale")}
+
+
+def _user_kwarg(env_id: str, name: str) -> bool:
+    """``name`` is a kwarg a user may pass to some class of the env (the cable robot's
+    ``action_scale``), not only a positional-only argument of the rig or the template."""
+    cls = load_env_creator(gym.spec(env_id).entry_point)
+    for klass in cls.__mro__:
+        parameter = inspect.signature(klass.__init__).parameters.get(name)
+        if parameter is not None and parameter.kind != parameter.POSITIONAL_ONLY:
+            return True
+    return False
 
 
 @pytest.mark.parametrize(
@@ -78,7 +90,7 @@ _PUBLIC = {("vsenvs/CableRobot-v0", "action_scale")}
         (env_id, name)
         for env_id in vsenvs.ENV_IDS
         for name in _INTERNAL_NAMES
-        if (env_id, name) not in _PUBLIC
+        if not _user_kwarg(env_id, name)
     ],
 )
 def test_an_unknown_kwarg_is_a_type_error_naming_it(env_id, name):

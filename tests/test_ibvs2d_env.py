@@ -11,9 +11,9 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import vsenvs
 from controllers import IBVS2DClassic
+from vsenvs.camera import transform_points
 from vsenvs.envs.ibvs2d_arm import IBVS2DArmEnv
 from vsenvs.envs.pbvs_arm import PBVSArmEnv
-from vsenvs.sensors.camera import transform_points
 
 ENV_ID = "vsenvs/IBVS2DArm-v0"
 

@@ -7,7 +7,7 @@ import pytest
 from render_scene import render_rgbd, scene_xml
 
 from controllers.geometry import inverse
-from vsenvs.sensors.camera import CameraModel, transform_points
+from vsenvs.camera import CameraModel, transform_points
 from vsenvs.sensors.markers import detect_markers, marker_colors
 
 RADIUS = 0.006

@@ -6,9 +6,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+from vsenvs.camera import CameraModel
 from vsenvs.catalog import DECLARATIONS
 from vsenvs.envs.base import merge_info
-from vsenvs.sensors.camera import CameraModel
 from vsenvs.sensors.channel import Measurement, MeasurementChannel, Realism
 
 #: Every ID with its sensor noise switched off (its declaration's ``noise_off``: on IBVS also
@@ -17,16 +17,24 @@ from vsenvs.sensors.channel import Measurement, MeasurementChannel, Realism
 NOISE_OFF = {d.id: dict(d.noise_off) for d in DECLARATIONS.values()}
 
 
+def _measured(observation, info: dict):
+    """What the sensor measured: the observation, plus a moving reference the controller knows
+    in real time (the cable tracking task observes ``p - p_ref(t)``, ``p`` the measurement)."""
+    if "reference" in info:  # float64, equal to rounding (compared within 1e-12 m)
+        return info["error_measured"] + info["reference"]
+    return observation
+
+
 def _observations(env_id: str, steps: int, **kwargs) -> list:
     env = gym.make(env_id, **NOISE_OFF[env_id], **kwargs)
     rng = np.random.default_rng(1)
-    observation, _ = env.reset(seed=4)
-    trace = [observation]
+    observation, info = env.reset(seed=4)
+    trace = [_measured(observation, info)]
     for _ in range(steps):
         action = 0.3 * rng.uniform(-1, 1, env.action_space.shape).astype(np.float32)
-        observation, _, terminated, truncated, _ = env.step(action)
+        observation, _, terminated, truncated, info = env.step(action)
         assert not (terminated or truncated)
-        trace.append(observation)
+        trace.append(_measured(observation, info))
     env.close()
     return trace
 
@@ -34,6 +42,8 @@ def _observations(env_id: str, steps: int, **kwargs) -> list:
 def _same(a, b) -> bool:
     if isinstance(a, dict):
         return all(np.array_equal(a[k], b[k]) for k in a)
+    if a.dtype == np.float64:
+        return bool(np.allclose(a, b, rtol=0.0, atol=1e-12))
     return bool(np.array_equal(a, b))
 
 

@@ -12,7 +12,7 @@ import pytest
 
 from controllers.geometry import inverse, pose, rot_xyz
 from vsenvs import sim as S
-from vsenvs.sensors.camera import transform_points
+from vsenvs.camera import transform_points
 
 
 def _light(spec: mujoco.MjSpec) -> None:

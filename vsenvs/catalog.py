@@ -201,6 +201,23 @@ declare(
     speed=(({"sensor": "position"}, True), ({"sensor": "rgbd"}, False)),
 )
 
+declare(
+    id="vsenvs/CableRobotTracking-v1",
+    entry_point="vsenvs.envs.cable_tracking:CableRobotTrackingEnv",
+    max_episode_steps=900,
+    paper="001",
+    kind="tracking",
+    summary="the cable robot with the reference moving around a circle in the valid region",
+    noise_off={"position_noise": 0.0},
+    policies={
+        "CableMFPT": PolicySpec("controllers:CableMFPT.from_env"),
+        # r gamma = 8, below the largest safe gain r gamma = 11 of the regulation task.
+        "CableMFPT (gamma=800)": PolicySpec("controllers:CableMFPT.from_env", {"gamma": 800.0}),
+    },
+    conditions={"radii 8/10/12 mm": Condition({"pulley_radii": (0.008, 0.010, 0.012)})},
+    speed=(({"sensor": "position"}, False),),
+)
+
 # -- paper 002: sampled-data IBVS with 3-D features --------------------------------------------
 _IBVS_POLICIES = {
     "Lyapunov gain (Prop. 3)": PolicySpec("controllers:IBVSLyapunovGain.from_env"),

@@ -7,7 +7,7 @@ lengths in metres, angles in radians.
 
 Cameras: an MJCF camera looks along its -z axis with y up (the "mj" frame); perception uses
 the OpenCV frame ("cv": z forward, y down), ``R_cv = R_mj @ MJ_TO_CV`` (see
-:mod:`vsenvs.sensors.camera`). :func:`add_camera_body` places a camera by its *OpenCV* pose, so
+:mod:`vsenvs.camera`). :func:`add_camera_body` places a camera by its *OpenCV* pose, so
 a hand-eye transform ``H = T^f_c`` (000 §2.2) is used as is.
 
 Rendering: :meth:`Simulation.render` creates one ``mujoco.Renderer`` per image size on first
@@ -42,7 +42,7 @@ import mujoco
 import numpy as np
 
 from controllers.geometry import pose
-from vsenvs.sensors.camera import CameraModel, mj_to_cv
+from vsenvs.camera import CameraModel, mj_to_cv
 
 __all__ = [
     "Simulation",

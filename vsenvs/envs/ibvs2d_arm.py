@@ -15,8 +15,8 @@ import numpy as np
 
 from controllers import validate
 from controllers.pbvs import PBVS_ACTION_SCALE
+from vsenvs.camera import transform_points
 from vsenvs.envs.board import BoardArmEnv, hand_eye_transform, mounting
-from vsenvs.sensors.camera import transform_points
 from vsenvs.sensors.channel import Measurement, Reading
 
 __all__ = ["IBVS2DArmEnv"]

@@ -18,6 +18,7 @@ import numpy as np
 
 from controllers import validate
 from controllers.geometry import exp_so3, inverse, norm, pose, principal_axes
+from vsenvs.camera import CameraModel, transform_points
 from vsenvs.envs.base import SCENE_CAMERA, ServoEnv
 from vsenvs.envs.target_motion import ScriptedObjectMotion
 from vsenvs.robots.camera_devices import (
@@ -26,7 +27,6 @@ from vsenvs.robots.camera_devices import (
     camera_device,
     device_spec,
 )
-from vsenvs.sensors.camera import CameraModel, transform_points
 from vsenvs.sensors.channel import Reading
 from vsenvs.sensors.devices import PointCamera
 from vsenvs.sensors.markers import marker_colors

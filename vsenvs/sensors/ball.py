@@ -8,7 +8,7 @@ projection of the sphere's centre to a small fraction of a pixel). The depth is 
 (median of the valid silhouette depths in a small window), back-projected by 002 Eq. (2), and
 the ball radius is added along the viewing ray, because the sensor sees the ball's front
 surface: the ray through the centre's projection meets the sphere at range ``|c| - radius``.
-Everything is in the OpenCV camera frame of ``vsenvs.sensors.camera``; the caller maps it to
+Everything is in the OpenCV camera frame of ``vsenvs.camera``; the caller maps it to
 the world with the sensor's extrinsics.
 """
 
@@ -17,7 +17,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from vsenvs.sensors.camera import CameraModel, blob_depth
+from vsenvs.camera import CameraModel, blob_depth
 
 __all__ = ["detect_ball", "red_excess"]
 

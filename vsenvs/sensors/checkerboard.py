@@ -26,7 +26,7 @@ H/2 - square - border, 0)``. A ``box`` geom of half-sizes ``(W/2, H/2, d)`` with
 material shows the board the same way on its +z face (checked by hand, 0.01 mm): shift that
 origin by ``d`` along geom z.
 
-**Poses**: ``T_c_o`` is the board frame in the OpenCV camera frame (``vsenvs.sensors.camera``),
+**Poses**: ``T_c_o`` is the board frame in the OpenCV camera frame (``vsenvs.camera``),
 4x4, metres. :func:`keypoint_corners` (analytic) and :func:`detect_corners` (image) both give
 the corner pixels in the order of :meth:`Checkerboard.object_points`; :func:`estimate_pose`
 turns either into ``T_c_o``.
@@ -43,7 +43,7 @@ import cv2
 import numpy as np
 
 from controllers.geometry import pose
-from vsenvs.sensors.camera import CameraModel, transform_points
+from vsenvs.camera import CameraModel, transform_points
 
 __all__ = [
     "TEXTURE_PIXELS_PER_SQUARE",

@@ -5,7 +5,7 @@ Each sensor has a fast analytic mode (the true quantity, with the noise model of
 counterpart) and a rendered mode (a MuJoCo image through the same detector a real camera
 feeds). Both modes use the same *perceived* camera model: with ``intrinsics_error`` the
 detector and PnP use ``K'`` while the image is made with the true ``K``
-(:meth:`~vsenvs.sensors.camera.CameraModel.perceived`). Dropout, latency and the hold of the
+(:meth:`~vsenvs.camera.CameraModel.perceived`). Dropout, latency and the hold of the
 last measurement are not here: they apply to every sensor in
 :class:`~vsenvs.sensors.channel.MeasurementChannel`.
 """
@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 
 from controllers import validate
+from vsenvs.camera import CameraModel, transform_points
 from vsenvs.sensors.ball import detect_ball
-from vsenvs.sensors.camera import CameraModel, transform_points
 from vsenvs.sensors.channel import Measurement
 from vsenvs.sensors.checkerboard import (
     Checkerboard,

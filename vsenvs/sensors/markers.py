@@ -4,7 +4,7 @@ Each of the n feature points carries a marker of its own hue (:func:`marker_colo
 identifies it in the image, so no matching step is needed. :func:`detect_markers` segments each
 marker by its hue distance (shading scales a colour but keeps its hue; grey, white and specular
 highlights are rejected by a saturation floor), takes the centroid of its largest connected
-blob, reads the depth there (:func:`vsenvs.sensors.camera.blob_depth`) and back-projects it by
+blob, reads the depth there (:func:`vsenvs.camera.blob_depth`) and back-projects it by
 002 Eq. (2) in the OpenCV camera frame. For spherical markers of radius r the front-surface
 point is moved by r along the viewing ray to the sphere's centre; r = 0 is a flat marker.
 
@@ -19,7 +19,7 @@ import colorsys
 import cv2
 import numpy as np
 
-from vsenvs.sensors.camera import CameraModel, blob_depth
+from vsenvs.camera import CameraModel, blob_depth
 
 __all__ = ["detect_markers", "marker_colors"]
 
