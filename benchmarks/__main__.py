@@ -46,8 +46,11 @@ def main(argv: list[str]) -> int:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name, text in commands().items():
         sub.add_parser(name, help=text, add_help=False)
+    sub.add_parser("models", help="print the shipped agents' folder (--path)", add_help=False)
     # Only the command is parsed here: everything after it belongs to the command's own parser.
     command = parser.parse_args(argv[:1]).command
+    if command == "models":  # benchmarks/agents.py, beside the folder it prints
+        return importlib.import_module("benchmarks.agents").models_command(argv[1:])
     module = importlib.import_module(f"benchmarks.{command}")
     return int(module.main(argv[1:]) or 0)
 

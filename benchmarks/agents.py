@@ -14,11 +14,12 @@
 Only the zips the manifest lists are loaded, each checked against it first, and without
 unpickling anything from it (:func:`vsenvs.agents.load_zip`). Each agent is given as a loader
 ``load(env) -> model`` (an object with SB3's ``predict``), so a worker process loads it where it
-runs.
+runs. ``python -m benchmarks models --path`` prints the folder (for ``rl_zoo3.enjoy -f``).
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import shutil
 from collections.abc import Callable
@@ -29,11 +30,12 @@ import gymnasium as gym
 import numpy as np
 import yaml
 
-from vsenvs import agents
+from vsenvs import agents, sb3zip
 
-__all__ = ["MODELS", "plot_curve", "ship", "shipped_agents", "zip_agent"]
+__all__ = ["MODELS", "models_command", "plot_curve", "ship", "shipped_agents", "zip_agent"]
 
-MODELS = Path(__file__).parent / "models"
+#: The shipped agents' folder (``vsenvs.agents.MODELS``, found from any working directory).
+MODELS = agents.MODELS
 
 
 def zip_agent(path: Path, algo: str) -> Callable[[gym.Env], Any]:
@@ -42,7 +44,7 @@ def zip_agent(path: Path, algo: str) -> Callable[[gym.Env], Any]:
     ``HerReplayBuffer`` (goal variants) from it."""
 
     def load(env: gym.Env) -> Any:
-        return agents.load_zip(Path(path).read_bytes(), algo, env)
+        return agents.load_zip(sb3zip.file_bytes(Path(path)), algo, env, name=str(path))
 
     return load
 
@@ -220,3 +222,15 @@ def ship(models: Path, record: dict[str, Any], model: bytes) -> Path:
     (folder / "README.md").write_text(model_card(record))
     agents.write_manifest(models)
     return folder
+
+
+def models_command(argv: list[str]) -> int:
+    """``python -m benchmarks models --path``: print the shipped agents' folder, e.g. for
+    ``python -m rl_zoo3.enjoy -f "$(python -m benchmarks models --path)"``."""
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmarks models", description="The folder of the shipped SB3 agents."
+    )
+    parser.add_argument("--path", action="store_true", required=True, help="print its path")
+    parser.parse_args(argv)
+    print(MODELS)
+    return 0

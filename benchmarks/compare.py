@@ -31,17 +31,15 @@ vsenvs, controllers and benchmarks (with the shipped agents) and your policies' 
 from __future__ import annotations
 
 import argparse
-import base64
 import contextlib
 import importlib
 import importlib.util
 import json
 import os
-import pickletools
 import re
 import signal
+import sys
 import tempfile
-import zipfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -60,8 +58,10 @@ from benchmarks._evaluation import (
     wilson_interval,
 )
 from benchmarks._provenance import provenance
-from benchmarks.agents import shipped_agents
+from benchmarks.agents import shipped_agents, zip_agent
 from controllers import Policy
+from vsenvs import sb3zip
+from vsenvs.sb3zip import zip_algorithm as zip_algorithm  # the name tests and users know
 
 LATENCY = "vsenvs.wrappers:ActionLatency"
 
@@ -298,47 +298,8 @@ def plot(results: list[EpisodeResult], out: Path) -> list[Path]:
     return paths
 
 
-#: SB3 algorithms a user's zip can name (the classes of stable_baselines3 and sb3_contrib).
-ALGORITHMS = ("ppo", "a2c", "sac", "td3", "ddpg", "dqn", "tqc", "trpo", "ars", "qrdqn")
-
 #: The run's files in the output folder.
 LOG, TABLE, EPISODES, VIDEOS = "compare_episodes.jsonl", "compare.md", "compare.json", "videos"
-
-
-def zip_algorithm(path: Path) -> str:
-    """The SB3 algorithm that saved the zip at ``path``, read from its ``data`` JSON.
-
-    Nothing is unpickled: the policy class's module and name are read from the pickle's
-    opcodes. ``stable_baselines3.<algo>.policies`` names the algorithm, or the class name does
-    (``ScaledPPOPolicy``); SB3's shared actor-critic class is PPO's when the zip has PPO's clip
-    range, else A2C's. ValueError when none of these tells.
-    """
-    try:
-        with zipfile.ZipFile(path) as archive:
-            data = json.loads(archive.read("data"))
-        blob = base64.b64decode(data["policy_class"][":serialized:"])
-        strings, module, name = [], "", ""
-        for opcode, arg, _ in pickletools.genops(blob):
-            if opcode.name == "GLOBAL":
-                module, name = arg.split(" ")
-            elif opcode.name == "STACK_GLOBAL":
-                module, name = strings[-2:]
-            elif isinstance(arg, str):
-                strings.append(arg)
-    except (OSError, zipfile.BadZipFile, KeyError, TypeError, ValueError) as error:
-        raise ValueError(f"{path} is not an SB3 zip with a policy class: {error}") from error
-    match = re.match(r"(?:stable_baselines3|sb3_contrib)\.(\w+)\.", module)
-    if match and match.group(1) in ALGORITHMS:
-        return match.group(1)
-    named = [algo for algo in ALGORITHMS if algo.upper() in name]
-    if named:
-        return max(named, key=len)
-    if "ActorCritic" in name:
-        return "ppo" if "clip_range" in data else "a2c"
-    raise ValueError(
-        f"cannot tell which SB3 algorithm ({', '.join(ALGORITHMS)}) saved {path}: its policy "
-        f"class {module}.{name} names none"
-    )
 
 
 def _positive_int(text: str) -> int:
@@ -388,11 +349,12 @@ def _user_policy(text: str) -> tuple[str, dict[str, Any]]:
 
 
 def _user_agent(text: str) -> tuple[str, dict[str, Any]]:
-    """``NAME=path.zip``: an SB3 zip, its algorithm read from the zip."""
+    """``NAME=path.zip``: an SB3 zip, validated in full here (vsenvs.sb3zip.validate), its
+    algorithm read from the zip, so that a bad file fails before the first job."""
     name, path = _named(text)
     try:
-        algo = zip_algorithm(Path(path))
-    except ValueError as error:
+        algo = sb3zip.validate(Path(path)).algo
+    except sb3zip.AgentFileError as error:
         raise argparse.ArgumentTypeError(str(error)) from error
     return name, {"agent": (str(Path(path).resolve()), algo)}
 
@@ -551,6 +513,14 @@ def _check(parser: argparse.ArgumentParser, args: argparse.Namespace) -> dict[st
     taken |= {n for n in names for env_id in protocol["envs"] if n in POLICIES[env_id]}
     if taken:
         parser.error(f"policy names given twice or already taken: {sorted(taken)}")
+    for name, source in args.agent:  # the file was validated by _user_agent; now on each task
+        try:
+            for env_id in protocol["envs"]:
+                env = gym.make(env_id, **NOMINAL.get(TASK_OF.get(env_id, env_id), {}))
+                with contextlib.closing(env), contextlib.redirect_stdout(sys.stderr):
+                    zip_agent(*source["agent"])(env)  # loaded as its jobs will load it
+        except sb3zip.AgentFileError as error:
+            parser.error(f"--agent {name}: {error} (run it on its task with --env)")
     try:
         _check_output(args.out)
     except OSError as error:

@@ -21,8 +21,9 @@ import pytest
 import vsenvs
 from benchmarks.agents import MODELS, shipped_agents, zip_agent
 from benchmarks.train import EVAL_KWARGS
-from vsenvs import agents
+from vsenvs import agents, sb3zip
 
+ROOT = Path(__file__).resolve().parent.parent
 CABLE = "vsenvs/CableRobot-v0"
 #: (env id, algo) of every agent the manifest lists.
 SHIPPED = sorted(
@@ -226,3 +227,102 @@ def test_rl_zoo3_record_video_records_a_shipped_agent_headless(tmp_path):
     assert result.returncode == 0, result.stderr[-2000:]
     (video,) = tmp_path.glob("*.mp4")
     assert video.stat().st_size > 1000
+
+
+def test_a_zip_is_refused_on_a_task_of_other_spaces_or_for_another_algorithm():
+    env = gym.make("vsenvs/PBVSArm-v0")
+    spaces = r"Box\(\(3,\), float32\) is not the one of vsenvs/PBVSArm-v0, Box\(\(\d+,\), float32\)"
+    with pytest.raises(sb3zip.AgentFileError, match=f"mine.zip: its observation space {spaces}"):
+        agents.load_zip(_cable_zip(), "ppo", env, name="mine.zip")
+    cable = gym.make(CABLE, **EVAL_KWARGS[CABLE])
+    with pytest.raises(sb3zip.AgentFileError, match="mine.zip: it was saved by PPO, not 'sac'"):
+        agents.load_zip(_cable_zip(), "sac", cable, name="mine.zip")
+    # What only SB3 sees (an optimizer state it needs is missing) is the same one error.
+    source, target = zipfile.ZipFile(io.BytesIO(_cable_zip())), io.BytesIO()
+    with zipfile.ZipFile(target, "w") as out:
+        for name in source.namelist():
+            if name != "policy.optimizer.pth":
+                out.writestr(name, source.read(name))
+    with pytest.raises(sb3zip.AgentFileError, match="mine.zip: SB3 cannot load it"):
+        agents.load_zip(target.getvalue(), "ppo", cable, name="mine.zip")
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (b"[]", "is not a manifest"),
+        (b'{"digests": {}}', "is not a manifest"),
+        (b'{"sha256": []}', "is not a manifest"),
+        (b'{"sha256": {"a.zip": 1}}', "the digest of 'a.zip' is not 64"),
+        (b'{"sha256": ', "is not a readable JSON manifest"),
+        (b"\xff", "is not a readable JSON manifest"),
+    ],
+)
+def test_a_malformed_manifest_is_a_manifest_error_naming_it(tmp_path, content, message):
+    (tmp_path / agents.MANIFEST).write_bytes(content)
+    with pytest.raises(agents.ManifestError, match=f"{tmp_path / agents.MANIFEST}.*{message}"):
+        agents.shipped_zips(tmp_path, CABLE)
+
+
+def _run(code: str, cwd: Path) -> subprocess.CompletedProcess:
+    """``code`` in a fresh interpreter in ``cwd``, importing this checkout's packages."""
+    env = os.environ | {"PYTHONPATH": str(ROOT), "MUJOCO_GL": "egl"}
+    return subprocess.run(
+        [sys.executable, "-c", code], cwd=cwd, capture_output=True, text=True, env=env
+    )
+
+
+def test_the_packaged_agents_load_by_default_from_any_folder(tmp_path):
+    code = f"""if True:
+        import gymnasium as gym, vsenvs
+        from vsenvs import agents
+        env = gym.make({CABLE!r}, **{EVAL_KWARGS[CABLE]!r})
+        model = agents.load_shipped({CABLE!r}, "ppo", env)
+        observation, _ = env.reset(seed=0)
+        print(env.action_space.contains(model.predict(observation, deterministic=True)[0]))
+    """
+    result = _run(code, tmp_path)
+    assert result.stdout.split()[-1:] == ["True"], result.stderr[-2000:]
+    command = "import sys; from benchmarks.__main__ import main; sys.exit(main(sys.argv[1:]))"
+    result = subprocess.run(
+        [sys.executable, "-c", command, "models", "--path"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        env=os.environ | {"PYTHONPATH": str(ROOT)},
+    )
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert Path(result.stdout.strip()) == MODELS == agents.MODELS
+    assert (MODELS / agents.MANIFEST).is_file()
+
+
+def test_importing_agents_without_torch_says_what_to_install(tmp_path):
+    result = _run("import sys; sys.modules['torch'] = None; from vsenvs import agents", tmp_path)
+    assert result.returncode != 0
+    assert 'vsenvs.agents needs torch, which is not installed: pip install "vsenvs[rl]"' in (
+        result.stderr
+    )
+
+
+def test_compare_refuses_a_bad_agent_before_its_first_job(tmp_path, monkeypatch, capsys):
+    from benchmarks import compare
+
+    def no_job(*args, **kwargs):
+        raise AssertionError("a job ran")
+
+    monkeypatch.setattr(compare, "run_logged", no_job)
+    cable = tmp_path / "cable.zip"
+    cable.write_bytes(_cable_zip())
+    unknown = tmp_path / "unknown.zip"
+    unknown.write_bytes(_rewrite_data(_cable_zip(), my_schedule=_pickled(1)))
+    out = ["--out", str(tmp_path / "out"), "--quick"]
+    cases = [
+        ([f"--agent=mine={cable}", "--env", "vsenvs/PBVSArm-v0"], "Box((3,), float32)"),
+        ([f"--agent=mine={unknown}", "--env", CABLE], "'my_schedule' is a pickled object"),
+    ]
+    for argv, message in cases:
+        with pytest.raises(SystemExit) as exit_:
+            compare.main(argv + out)
+        assert exit_.value.code == 2
+        err = capsys.readouterr().err
+        assert message in err and str(argv[0].partition("=")[2].partition("=")[2]) in err, err

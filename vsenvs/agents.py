@@ -1,19 +1,22 @@
 """Trained agents of the vsenvs tasks: their policy classes, training wrappers and safe loading.
 
-Needs torch, stable-baselines3 and sb3-contrib; ``import vsenvs`` does not import this module.
+Needs torch, stable-baselines3 and sb3-contrib (``pip install "vsenvs[rl]"``); ``import vsenvs``
+does not import this module.
 
 - :class:`ScaledPPOPolicy`, :class:`ScaledSACPolicy`, :class:`ScaledTQCPolicy`: SB3's MLP
   policies on :class:`ScaledObservation` features, so that a saved zip is the whole policy.
 - :class:`FailurePenalty`, :class:`SuccessBonus`: training-only reward terms.
 - A folder of agents in rl-baselines3-zoo's layout (:func:`model_path`), with a manifest
-  (:data:`MANIFEST`: the SHA-256 of every file) that is checked before a file is read.
+  (:data:`MANIFEST`: the SHA-256 of every file) that is checked before a file is read; the
+  shipped agents' folder is :data:`MODELS` (``python -m benchmarks models --path``).
 - :func:`load_zip`: an SB3 zip loaded without unpickling anything from it. SB3 unpickles every
   ``:serialized:`` entry of the zip's ``data`` with cloudpickle unless ``custom_objects``
-  replaces it; :func:`safe_custom_objects` replaces every one of them by a value built here
-  (the policy class from a fixed list, the spaces from the environment, neutral values for
-  training-only state), and the weights load with ``torch.load(weights_only=True)``, SB3's
-  default. A zip loaded so is for acting: its learning rate is 0 and its training state empty
-  (as ``rl_zoo3.enjoy`` loads agents).
+  replaces it; the zip is first validated by :mod:`vsenvs.sb3zip` (caps, members, entries,
+  tensors, spaces against the environment), then :func:`safe_custom_objects` replaces every
+  serialized entry by a value built here (the policy class from a fixed list, the spaces from
+  the environment, neutral values for training-only state), and the weights load with
+  ``torch.load(weights_only=True)``, SB3's default. A zip loaded so is for acting: its
+  learning rate is 0 and its training state empty (as ``rl_zoo3.enjoy`` loads agents).
 
 Agents of a goal variant (``...Goal-v0``, trained with HER) load only with ``env=``, as SB3
 requires for a ``HerReplayBuffer``: every loader here takes the environment.
@@ -24,23 +27,34 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import zipfile
+import re
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-import torch as th
-from sb3_contrib.tqc.policies import TQCPolicy
-from stable_baselines3.common.policies import ActorCriticPolicy
-from stable_baselines3.common.preprocessing import get_flattened_obs_dim, is_image_space
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
-from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
-from stable_baselines3.sac.policies import SACPolicy
+
+try:
+    import torch as th
+    from sb3_contrib.tqc.policies import TQCPolicy
+    from stable_baselines3.common.policies import ActorCriticPolicy
+    from stable_baselines3.common.preprocessing import get_flattened_obs_dim, is_image_space
+    from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+    from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
+    from stable_baselines3.sac.policies import SACPolicy
+except ModuleNotFoundError as error:
+    if error.name not in ("torch", "stable_baselines3", "sb3_contrib"):
+        raise
+    raise ModuleNotFoundError(
+        f'vsenvs.agents needs {error.name}, which is not installed: pip install "vsenvs[rl]"',
+        name=error.name,
+    ) from error
 
 from controllers import validate
+from vsenvs import sb3zip
 
 __all__ = [
     "MANIFEST",
+    "MODELS",
     "FailurePenalty",
     "ManifestError",
     "ScaledObservation",
@@ -63,6 +77,10 @@ __all__ = [
 
 #: The manifest of a models folder: ``{"sha256": {relative path: hex digest}}``.
 MANIFEST = "manifest.json"
+#: The shipped agents' folder: ``benchmarks/models``, which the vsenvs distribution installs
+#: beside this package (as package data of ``benchmarks``), found from here so that it is
+#: found from any working directory.
+MODELS = Path(__file__).resolve().parent.parent / "benchmarks" / "models"
 
 
 class FailurePenalty(gym.Wrapper):
@@ -147,29 +165,13 @@ class ScaledTQCPolicy(_Scaled, TQCPolicy):
 
 
 #: The scaled policy of each algorithm; zips saved before this module existed name them
-#: ``benchmarks.train.Scaled*Policy``.
+#: ``benchmarks.train.Scaled*Policy`` (:data:`vsenvs.sb3zip.POLICY_MODULES`).
 _SCALED = {"ppo": ScaledPPOPolicy, "sac": ScaledSACPolicy, "tqc": ScaledTQCPolicy}
-_SCALED_MODULES = ("vsenvs.agents", "benchmarks.train")
-#: Serialized entries of SB3's ``data`` that only training uses, and their neutral values.
-_TRAINING_STATE: dict[str, Any] = {
-    "learning_rate": 0.0,
-    "lr_schedule": 0.0,
-    "clip_range": 0.0,
-    "clip_range_vf": None,
-    "action_noise": None,
-    "train_freq": 1,
-    "target_entropy": "auto",
-    "rollout_buffer_class": None,
-    "_last_obs": None,
-    "_last_original_obs": None,
-    "_last_episode_starts": None,
-    "ep_info_buffer": None,
-    "ep_success_buffer": None,
-}
 
 
 class ManifestError(ValueError):
-    """A models file that the manifest does not list, or whose digest differs from it."""
+    """A models file that the manifest does not list, whose digest differs from it, or a
+    manifest that is not one (each names the file)."""
 
 
 def zoo_name(env_id: str) -> str:
@@ -204,12 +206,33 @@ def write_manifest(models: Path) -> Path:
     return path
 
 
+#: The manifest's size cap (the shipped one is 7 kB), so a huge file is refused unread.
+MANIFEST_BYTES = 16 * 2**20
+_HEX_DIGEST = re.compile(r"[0-9a-f]{64}")
+
+
 def read_manifest(models: Path) -> dict[str, str]:
-    """The manifest of ``models``: relative path → SHA-256 hex digest."""
+    """The manifest of ``models``: relative path → SHA-256 hex digest.
+
+    Raises :class:`ManifestError` naming the manifest when it is missing, oversized, not
+    JSON, or not ``{"sha256": {path: 64 hex digits}}``.
+    """
     path = Path(models) / MANIFEST
     if not path.is_file():
         raise ManifestError(f"{path} not found: no agent of {models} can be verified")
-    return dict(json.loads(path.read_text())["sha256"])
+    try:
+        if path.stat().st_size > MANIFEST_BYTES:
+            raise ManifestError(f"{path} is over the manifest's {MANIFEST_BYTES}-byte cap")
+        manifest = json.loads(path.read_bytes())
+    except (OSError, ValueError, RecursionError) as error:  # ValueError: JSON, UTF-8
+        raise ManifestError(f"{path} is not a readable JSON manifest: {error}") from error
+    digests = manifest.get("sha256") if isinstance(manifest, dict) else None
+    if not isinstance(digests, dict):
+        raise ManifestError(f'{path} is not a manifest: expected {{"sha256": {{path: digest}}}}')
+    bad = [k for k, v in digests.items() if not (isinstance(v, str) and _HEX_DIGEST.fullmatch(v))]
+    if bad:
+        raise ManifestError(f"{path}: the digest of {bad[0]!r} is not 64 lowercase hex digits")
+    return dict(digests)
 
 
 def verified_bytes(models: Path, path: Path) -> bytes:
@@ -245,22 +268,20 @@ def shipped_zips(models: Path, env_id: str) -> dict[str, Path]:
 
 
 def algorithm_class(algo: str) -> type:
-    """The SB3 or sb3-contrib algorithm named ``algo`` (``"ppo"``, ``"sac"``, ``"tqc"``, ...)."""
+    """The SB3 or sb3-contrib algorithm named ``algo`` (one of :data:`vsenvs.sb3zip.ALGORITHMS`)."""
     import sb3_contrib
     import stable_baselines3
 
-    name = algo.upper() if isinstance(algo, str) else ""
-    cls = getattr(stable_baselines3, name, None) or getattr(sb3_contrib, name, None)
-    if not isinstance(cls, type):
+    if algo not in sb3zip.ALGORITHMS:
         raise ValueError(f"algo must name an SB3 or sb3-contrib algorithm, got {algo!r}")
-    return cls
+    return getattr(stable_baselines3, algo.upper(), None) or getattr(sb3_contrib, algo.upper())
 
 
 def _policy_class(entry: dict[str, Any], algo: str, env: gym.Env) -> type:
     """The policy class a zip names, chosen from the classes vsenvs and SB3 ship by the module
     the zip's JSON gives (never by unpickling it)."""
     module = entry.get("__module__")
-    if module in _SCALED_MODULES and algo in _SCALED:
+    if module in sb3zip.POLICY_MODULES and algo in _SCALED:
         return _SCALED[algo]
     space = env.observation_space
     alias = (
@@ -279,23 +300,13 @@ def _policy_class(entry: dict[str, Any], algo: str, env: gym.Env) -> type:
     return cls
 
 
-def _replay_buffer_class(entry: dict[str, Any]) -> type | None:
-    """HER's buffer if the zip names it, else SB3's default for the space (``None``)."""
-    module = entry.get("__module__")
-    if module == HerReplayBuffer.__module__:
-        return HerReplayBuffer
-    if module == "stable_baselines3.common.buffers":
-        return None
-    raise ValueError(f"the zip's replay buffer class comes from unknown module {module!r}")
-
-
 def safe_custom_objects(data: dict[str, Any], algo: str, env: gym.Env) -> dict[str, Any]:
     """SB3 ``custom_objects`` replacing every ``:serialized:`` entry of a zip's ``data``.
 
-    ``data`` is the zip's ``data`` JSON, read as JSON. The policy and replay buffer classes
-    come from fixed lists, the spaces from ``env``, training-only state gets neutral values;
-    an entry that cannot be rebuilt so (e.g. ``policy_kwargs`` holding a class) is a
-    ``ValueError`` naming it, rather than a call to cloudpickle.
+    ``data`` is the zip's ``data`` JSON, read as JSON (by :func:`vsenvs.sb3zip.read`, which
+    refuses every entry not in :data:`vsenvs.sb3zip.SERIALIZED`). The policy and replay
+    buffer classes come from fixed lists, the spaces from ``env``, training-only state gets
+    neutral values; a class that cannot be rebuilt so is a ``ValueError`` naming it.
     """
     objects: dict[str, Any] = {}
     for key, entry in data.items():
@@ -304,11 +315,12 @@ def safe_custom_objects(data: dict[str, Any], algo: str, env: gym.Env) -> dict[s
         if key == "policy_class":
             objects[key] = _policy_class(entry, algo, env)
         elif key == "replay_buffer_class":
-            objects[key] = _replay_buffer_class(entry)
+            her = entry.get("__module__") == HerReplayBuffer.__module__
+            objects[key] = HerReplayBuffer if her else None  # None: SB3's default buffer
         elif key in ("observation_space", "action_space"):
             objects[key] = getattr(env, key)
-        elif key in _TRAINING_STATE:
-            objects[key] = _TRAINING_STATE[key]
+        elif key in sb3zip.TRAINING_STATE:
+            objects[key] = sb3zip.TRAINING_STATE[key]
         else:
             raise ValueError(
                 f"the zip's {key!r} is a pickled object that cannot be rebuilt without "
@@ -317,19 +329,37 @@ def safe_custom_objects(data: dict[str, Any], algo: str, env: gym.Env) -> dict[s
     return objects
 
 
-def load_zip(content: bytes, algo: str, env: gym.Env) -> Any:
-    """The SB3 model in the zip ``content`` (bytes), loaded on the CPU for acting in ``env``
-    without unpickling anything from it (module docstring)."""
-    with zipfile.ZipFile(io.BytesIO(content)) as archive:
-        data = json.loads(archive.read("data"))
-    objects = safe_custom_objects(data, algo, env)
-    return algorithm_class(algo).load(
-        io.BytesIO(content), env=env, device="cpu", custom_objects=objects
-    )
+def load_zip(content: bytes, algo: str, env: gym.Env, *, name: str = "zip") -> Any:
+    """The SB3 model in the zip ``content`` (bytes; ``name`` names it in errors), loaded on
+    the CPU for acting in ``env`` without unpickling anything from it (module docstring).
+
+    Raises :class:`vsenvs.sb3zip.AgentFileError` for a malformed or hostile zip, one saved by
+    another algorithm than ``algo``, one whose spaces are not ``env``'s, or one SB3 fails on.
+    """
+    agent = sb3zip.validate(content, name=name)
+    if agent.algo != algo:
+        raise sb3zip.AgentFileError(f"{name}: it was saved by {agent.algo.upper()}, not {algo!r}")
+    sb3zip.check_spaces(agent, str(getattr(env.unwrapped.spec, "id", None) or env), env)
+    objects = safe_custom_objects(agent.data, algo, env)
+    try:
+        return algorithm_class(algo).load(
+            io.BytesIO(content), env=env, device="cpu", custom_objects=objects
+        )
+    except (KeyError, RuntimeError, TypeError, ValueError) as error:
+        # What validation cannot see without the algorithm: e.g. a missing optimizer state,
+        # weights of other sizes than the zip's own settings give.
+        raise sb3zip.AgentFileError(f"{name}: SB3 cannot load it: {error}") from error
 
 
-def load_shipped(models: Path, env_id: str, algo: str, env: gym.Env) -> Any:
-    """The ``algo`` agent of ``env_id`` in the folder ``models``, checked against its
-    manifest, then loaded by :func:`load_zip` for acting in ``env``."""
+def load_shipped(env_id: str, algo: str, env: gym.Env, models: Path | str | None = None) -> Any:
+    """The ``algo`` agent of ``env_id`` in the folder ``models`` (default :data:`MODELS`, the
+    packaged agents), checked against its manifest, then loaded by :func:`load_zip` for acting
+    in ``env``.
+
+    The older argument order ``load_shipped(models, env_id, algo, env)`` is still accepted.
+    """
+    if isinstance(env, str) and isinstance(models, gym.Env):
+        env_id, algo, env, models = algo, env, models, env_id
+    models = MODELS if models is None else Path(models)
     path = model_path(models, env_id, algo)
-    return load_zip(verified_bytes(models, path), algo, env)
+    return load_zip(verified_bytes(models, path), algo, env, name=str(path))
