@@ -245,6 +245,10 @@ def test_a_zip_is_refused_on_a_task_of_other_spaces_or_for_another_algorithm():
                 out.writestr(name, source.read(name))
     with pytest.raises(sb3zip.AgentFileError, match="mine.zip: SB3 cannot load it"):
         agents.load_zip(target.getvalue(), "ppo", cable, name="mine.zip")
+    for kwargs in ([1], None, {"nope": 1}):  # raw AttributeError, TypeError before
+        with pytest.raises(sb3zip.AgentFileError, match="mine.zip: SB3 cannot load it"):
+            content = _rewrite_data(_cable_zip(), policy_kwargs=kwargs)
+            agents.load_zip(content, "ppo", cable, name="mine.zip")
 
 
 @pytest.mark.parametrize(

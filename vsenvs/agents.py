@@ -345,7 +345,7 @@ def load_zip(content: bytes, algo: str, env: gym.Env, *, name: str = "zip") -> A
         return algorithm_class(algo).load(
             io.BytesIO(content), env=env, device="cpu", custom_objects=objects
         )
-    except (KeyError, RuntimeError, TypeError, ValueError) as error:
+    except (AttributeError, IndexError, KeyError, RuntimeError, TypeError, ValueError) as error:
         # What validation cannot see without the algorithm: e.g. a missing optimizer state,
         # weights of other sizes than the zip's own settings give.
         raise sb3zip.AgentFileError(f"{name}: SB3 cannot load it: {error}") from error
