@@ -225,9 +225,10 @@ INVALID = {"declare", "pickle", "unknown key"}
     kind=st.sampled_from(KINDS),
     position=st.integers(0, 1 << 20),
     value=st.integers(0, 255),
+    method=st.sampled_from([zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED, zipfile.ZIP_LZMA]),
 )
-def test_fuzzed_zips_end_in_the_one_error_naming_the_file(kind, position, value):
-    content = _mutate(CONTENT, kind, position, value)
+def test_fuzzed_zips_end_in_the_one_error_naming_the_file(kind, position, value, method):
+    content = _mutate(CONTENTS[method], kind, position, value)
     try:
         agent = sb3zip.validate(content, name=NAME)
     except sb3zip.AgentFileError as error:
@@ -241,6 +242,11 @@ def test_fuzzed_zips_end_in_the_one_error_naming_the_file(kind, position, value)
 
 
 CONTENT = _cable_zip()
+#: The shipped zip (stored, as SB3 writes it) and recompressed, so flips hit compressed streams.
+CONTENTS = {
+    method: _zip(_members(CONTENT), method)
+    for method in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED, zipfile.ZIP_LZMA)
+}
 _DIGEST = "0" * 64
 
 

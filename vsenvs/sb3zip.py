@@ -20,9 +20,11 @@ import base64
 import binascii
 import io
 import json
+import lzma
 import pickletools
 import re
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -190,9 +192,9 @@ def _members(content: bytes, name: str, limits: Limits) -> dict[str, bytes]:
             return {info.filename: _member(archive, info, name, limits) for info in infos}
     except AgentFileError:
         raise
-    except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, OSError) as error:
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, OSError, zlib.error) as error:
         raise _fail(name, f"is not an SB3 zip: {error}") from error
-    except (ValueError, NotImplementedError, RuntimeError) as error:
+    except (ValueError, NotImplementedError, RuntimeError, lzma.LZMAError) as error:
         # zipfile's own errors on a damaged header, compression method or encryption.
         raise _fail(name, f"is not a readable zip: {error}") from error
 
