@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import inspect
+import re
 
 import gymnasium as gym
 import numpy as np
@@ -40,9 +41,7 @@ def _equal(x, y) -> bool:
 
 
 def test_registry_lists_every_id_under_the_namespace():
-    assert vsenvs.ENV_IDS and all(
-        i.startswith("vsenvs/") and i.endswith("-v0") for i in vsenvs.ENV_IDS
-    )
+    assert vsenvs.ENV_IDS and all(re.fullmatch(r"vsenvs/\w+-v\d+", i) for i in vsenvs.ENV_IDS)
     for env_id in vsenvs.ENV_IDS:
         assert gym.spec(env_id).max_episode_steps > 0
 

@@ -21,8 +21,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from controllers import validate
-from controllers.geometry import exp_so3, inverse, log_so3, pose
+from controllers.geometry import exp_so3, log_so3
+from vsenvs.envs.base import project
 from vsenvs.envs.ibvs3d import IBVS3DEnv
 from vsenvs.envs.pbvs_arm import PBVSArmEnv
 from vsenvs.sensors.channel import Reading
@@ -41,6 +41,8 @@ class GoalConditioned:
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
+        #: The task's own observation space (its observations are projected onto it first).
+        self.task_observation_space = self.observation_space
         observation, goal = self.goal_spaces()
         self.observation_space = gym.spaces.Dict(
             {"observation": observation, "achieved_goal": goal, "desired_goal": goal}
@@ -52,8 +54,9 @@ class GoalConditioned:
         """``(observation space, goal space)``."""
 
     @abstractmethod
-    def goal_observation(self, task_observation: Any) -> dict[str, np.ndarray]:
-        """The three float32 arrays of the goal observation from the task's observation."""
+    def goal_observation(self, task_observation: Any, reading: Reading) -> dict[str, np.ndarray]:
+        """The three float32 arrays of the goal observation from the task's observation (in
+        its space) and the sensor's reading it was made from."""
 
     @abstractmethod
     def goal_distance(self, achieved: np.ndarray, desired: np.ndarray) -> np.ndarray:
@@ -100,7 +103,8 @@ class GoalConditioned:
     # -- ServoEnv hooks ------------------------------------------------------------------------
     def _observe(self, reading: Reading) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         task_observation, info = super()._observe(reading)
-        observation = self.goal_observation(task_observation)
+        task_observation = project(self.task_observation_space, task_observation)
+        observation = self.goal_observation(task_observation, reading)
         self._goals = (observation["achieved_goal"], observation["desired_goal"])
         return observation, info
 
@@ -145,7 +149,10 @@ class IBVS3DGoalEnv(GoalConditioned, IBVS3DEnv):
         )
         return observation, features
 
-    def goal_observation(self, task_observation: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    def goal_observation(
+        self, task_observation: dict[str, np.ndarray], reading: Reading
+    ) -> dict[str, np.ndarray]:
+        del reading
         features = task_observation["features"]
         return {
             "observation": np.concatenate([features, task_observation["velocity_limits"]]),
@@ -167,9 +174,9 @@ class PBVSArmGoalEnv(GoalConditioned, PBVSArmEnv):
 
     :class:`~vsenvs.envs.pbvs_arm.PBVSArmEnv` (paper 000) with a goal observation for HER. The
     goal is the board pose in the camera as ``(t, log R)``: ``achieved_goal`` the sensor's
-    estimate ``T^c_o``, ``desired_goal`` the recorded ``T^{c*}_o``. The task's ``y`` is
-    ``pbvs_error(T^c_o, T^{c*}_o)`` (docs/paper000.md §1.4), so ``T^c_o = E^{-1} T^{c*}_o`` is
-    recovered from the measured ``y`` exactly (``E = [exp(y_r), exp(y_r) y_t]``).
+    estimate ``T^c_o`` (the sensor's raw measurement), ``desired_goal`` the recorded
+    ``T^{c*}_o``; the task's ``y`` is ``pbvs_error(T^c_o, T^{c*}_o)`` (docs/paper000.md §1.4)
+    in either ``error_coordinates``.
 
     ## Observation Space
 
@@ -194,15 +201,9 @@ class PBVSArmGoalEnv(GoalConditioned, PBVSArmEnv):
     def goal_spaces(self) -> tuple[gym.spaces.Box, gym.spaces.Box]:
         return self.observation_space, self.observation_space
 
-    def __init__(self, **kwargs: Any) -> None:
-        # The goal is recovered from y = (R_E^T t_E, log R_E); Euler coordinates lose it.
-        validate.choice("error_coordinates", kwargs.get("error_coordinates", "log"), ("log",))
-        super().__init__(**kwargs)
-
-    def goal_observation(self, task_observation: np.ndarray) -> dict[str, np.ndarray]:
-        y = np.asarray(task_observation, dtype=float)
-        R_E = exp_so3(y[3:])
-        T_c_o = inverse(pose(R_E, R_E @ y[:3])) @ self.T_cstar_o
+    def goal_observation(self, task_observation: np.ndarray, reading: Reading) -> dict[str, Any]:
+        del task_observation
+        T_c_o = reading.value if reading.seen_once else self.T_cstar_o
         high = self.observation_space["observation"].high
         achieved = np.clip(_pose_vector(T_c_o), -high, high).astype(np.float32)
         return {

@@ -271,7 +271,7 @@ class CableRobotEnv(ServoEnv):
             "motor_angles": self.plant.motor_angles.copy(),
             "commanded_motor_angles": self.plant.commanded_angles.copy(),
         }
-        return np.clip(error_measured, -2.0, 2.0).astype(np.float32), info
+        return error_measured, info  # projected onto the Box by the template
 
     def _reward_and_termination(self, info: dict[str, Any]) -> tuple[float, bool]:
         reward = -float(np.linalg.norm(info["error_true"]))

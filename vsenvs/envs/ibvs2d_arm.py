@@ -152,9 +152,9 @@ class IBVS2DArmEnv(BoardArmEnv):
         pixel_error = self._pixel_error(self.true_object_pose())
         distance = np.minimum(np.linalg.norm(pixel_error, axis=1), self.pixel_error_bound)
         observation = {
-            "features": np.clip(features, -FEATURE_BOUND, FEATURE_BOUND).astype(np.float32),
-            "target": self.target.astype(np.float32),
-            "depths": np.clip(depths, 1e-6, DEPTH_BOUND).astype(np.float32),
+            "features": features,  # each projected onto its Box by the template
+            "target": self.target,
+            "depths": np.maximum(depths, 1e-6),  # Z > 0, as the interaction matrix needs
         }
         info = {
             "is_success": bool(distance.max() < self.success_tolerance),

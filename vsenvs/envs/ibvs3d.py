@@ -310,10 +310,8 @@ class IBVS3DEnv(ServoEnv):
         e_meas = (reading.value - target).ravel()
         e_M_true = norm(e_true) / root_n
         limits = self.plant.velocity_limits()
-        observation = {  # float32 in the Box already: the goal variant builds on it
-            "features": np.clip(reading.value.ravel(), -FEATURE_BOUND, FEATURE_BOUND).astype(
-                np.float32
-            ),
+        observation = {  # projected onto the Box by the template (and the goal variant)
+            "features": reading.value.ravel(),
             "target": self._target32,
             "velocity_limits": np.array(limits, dtype=np.float32),
         }

@@ -242,15 +242,13 @@ class PBVSArmEnv(BoardArmEnv):
         return hand_eye_transform(*xyz, alpha, beta, gamma)
 
     def _measure(self, rng: np.random.Generator) -> Measurement:
-        found = self.board_camera.detect(rng)
-        if found is None:
-            return Measurement.lost(np.zeros(6))
-        return Measurement(self._error(found[1]), np.True_)
+        return self.board_camera(rng)  # the raw measurement: the PnP pose T^c_o
 
     def _initial_measurement(self) -> np.ndarray:
-        return np.zeros(6)  # zero error until the board is first detected
+        return self.T_cstar_o  # held until the board is first detected: zero error
 
     def _observe(self, reading: Reading) -> tuple[np.ndarray, dict[str, Any]]:
+        y = self._error(reading.value) if reading.seen_once else np.zeros(6)
         y_true = self.true_error()
         t_err, r_err = norm(y_true[:3]), norm(y_true[3:])
         if self.error_coordinates == "euler":  # |t_E| as above; the rotation angle of R_E
@@ -258,12 +256,11 @@ class PBVSArmEnv(BoardArmEnv):
         info = {
             "is_success": t_err < self.tolerance[0] and r_err < self.tolerance[1],
             "error_true": y_true,
-            "error_measured": reading.value,
+            "error_measured": y,
             "translation_error": t_err,
             "rotation_error": r_err,
         }
-        # float32 in the Box already: the goal variant builds on it (then project is a no-op)
-        return np.clip(reading.value, -_Y_BOUND, _Y_BOUND).astype(np.float32), info
+        return y, info
 
     def _reward_and_termination(self, info: dict[str, Any]) -> tuple[float, bool]:
         success = self.terminate_on_success and info["is_success"]

@@ -56,6 +56,7 @@ class Reading:
     value: np.ndarray
     seen: np.ndarray
     lost_frames: int
+    seen_once: bool = True  #: some frame of the episode was a detection (else: ``initial``)
 
     @property
     def target_visible(self) -> bool:
@@ -128,7 +129,7 @@ class MeasurementChannel:
         until the first detection; returns the first frame's reading."""
         self._noise, self._dropout = noise, dropout
         self._held = np.array(initial, dtype=float)
-        self._lost = 0
+        self._lost, self._seen_once = 0, False
         first = self._deliver()
         self._queue = deque([first] * self.realism.latency_steps)
         return self._hold(first)
@@ -148,5 +149,7 @@ class MeasurementChannel:
         seen = np.asarray(frame.seen, dtype=bool)
         mask = seen.reshape(seen.shape + (1,) * (self._held.ndim - seen.ndim))
         self._held = np.where(mask, frame.value, self._held)
-        self._lost = 0 if self.frame_ok(seen) else self._lost + 1
-        return Reading(self._held.copy(), seen.copy(), self._lost)
+        ok = self.frame_ok(seen)
+        self._lost = 0 if ok else self._lost + 1
+        self._seen_once = self._seen_once or ok
+        return Reading(self._held.copy(), seen.copy(), self._lost, self._seen_once)

@@ -104,6 +104,11 @@ class BoardCamera(CameraSensor):
         T_c_o = estimate_pose(pixels, self.perceived, self.board)
         return None if T_c_o is None else (pixels, T_c_o)
 
+    def __call__(self, rng: np.random.Generator) -> Measurement:
+        """The sensor's measurement: the estimated board pose ``T^c_o`` (4x4, m), one frame."""
+        found = self.detect(rng)
+        return Measurement.lost(np.eye(4)) if found is None else Measurement(found[1], np.True_)
+
 
 class PointCamera(CameraSensor):
     """An eye-in-hand RGB-D camera seeing n coloured point markers (paper 002 Eq. (2)).
