@@ -32,8 +32,8 @@ __all__ = ["PBVS_ACTION_SCALE", "PBVSGradient", "PBVSMFPT", "calibrated_hand_eye
 _LOGGER = logging.getLogger(__name__)
 
 PBVS_ACTION_SCALE = np.array([0.25, 0.25, 0.25, 0.5, 0.5, 0.5])
-"""Default ``action_scale``: 0.25 m/s per linear and 0.5 rad/s per angular unit action (the
-PBVS environment publishes the same numbers)."""
+"""Default ``action_scale``: 0.25 m/s per linear and 0.5 rad/s per angular unit action, the
+numbers of the PBVS rig (tested equal; ``from_env`` reads the environment's own)."""
 
 
 class PBVSMFPT(Policy):

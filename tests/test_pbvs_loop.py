@@ -193,3 +193,9 @@ def test_from_env_needs_bounds_somewhere():
         PBVSMFPT.from_env(env)
     policy = PBVSMFPT.from_env(env, rpy_bounds=RPY["RPY-b"], xyz_bounds=XYZ["XYZ-a"], eta=2.0)
     assert policy.eta == 2.0
+
+
+def test_the_controllers_default_action_scale_is_the_rigs():
+    from vsenvs.envs.board import ACTION_SCALE
+
+    assert np.array_equal(PBVS_ACTION_SCALE, ACTION_SCALE)

@@ -36,6 +36,7 @@ from vsenvs.sim import (
 )
 
 __all__ = [
+    "ACTION_SCALE",
     "CAMERA_MOUNTS",
     "BoardArmEnv",
     "hand_eye_transform",
@@ -49,6 +50,9 @@ CAMERA_MOUNTS = {
     "CAM-b": (0.03, 0.07, 0.03, 0.18, 0.54, 0.18),
 }
 CAMERA = "camera"
+#: The rig's action scale: 0.25 m/s per linear and 0.5 rad/s per angular unit action (000 §5's
+#: speeds; the PBVS controllers' default ``action_scale`` is the same, tested).
+ACTION_SCALE = np.array([0.25, 0.25, 0.25, 0.5, 0.5, 0.5])
 _JOINTS = tuple(f"joint{i}" for i in range(1, 7))
 _HOME = np.array([0.0, -1.6, -1.7, -1.4, 1.57, 0.0])  # elbow up, wrist down: the IK seed
 _BOARD_CENTER = np.array([0.75, 0.0, 0.002])  # board centre on the table, base frame (m)

@@ -14,9 +14,8 @@ import gymnasium as gym
 import numpy as np
 
 from controllers import validate
-from controllers.pbvs import PBVS_ACTION_SCALE
 from vsenvs.camera import transform_points
-from vsenvs.envs.board import BoardArmEnv, hand_eye_transform, mounting
+from vsenvs.envs.board import ACTION_SCALE, BoardArmEnv, hand_eye_transform, mounting
 from vsenvs.sensors.channel import Measurement, Reading
 
 __all__ = ["IBVS2DArmEnv"]
@@ -121,7 +120,7 @@ class IBVS2DArmEnv(BoardArmEnv):
             "success_tolerance", success_tolerance, 0.0, low_open=True
         )
         H = hand_eye_transform(*vector)
-        super().__init__("camera", H, PBVS_ACTION_SCALE, **kwargs)
+        super().__init__("camera", H, ACTION_SCALE, **kwargs)
         self.n_points = n = self.board.cols * self.board.rows
         self.pixel_error_bound = 2.0 * FEATURE_BOUND * max(self.camera.fx, self.camera.fy)
         self._goal_pixels = self._pixels(self.T_cstar_o)

@@ -25,8 +25,8 @@ from controllers.geometry import (
     pose,
     rot_xyz,
 )
-from controllers.pbvs import PBVS_ACTION_SCALE
 from vsenvs.envs.board import (
+    ACTION_SCALE,
     CAMERA,
     CAMERA_MOUNTS,
     BoardArmEnv,
@@ -217,7 +217,7 @@ class PBVSArmEnv(BoardArmEnv):
             _warn_outside(vector, self.hand_eye_bounds)
         self.tolerance = tuple(validate.vector("tolerance", tolerance, (2,), 0.0, low_open=True))
         H = vector if isinstance(vector, str) else hand_eye_transform(*vector)
-        super().__init__("flange", H, PBVS_ACTION_SCALE, **kwargs)
+        super().__init__("flange", H, ACTION_SCALE, **kwargs)
         self.tolerance = (float(self.tolerance[0]), float(self.tolerance[1]))
         self.observation_space = gym.spaces.Box(-_Y_BOUND, _Y_BOUND, dtype=np.float32)
 
