@@ -11,12 +11,16 @@ loaded once per worker process and reused by its later jobs (their ``predict`` k
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import importlib
 import importlib.util
 import math
+import os
 import re
 import signal
 import sys
+import threading
+import time
 import warnings
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -55,7 +59,7 @@ class Job:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     wrappers: tuple[str, ...] = ()
     error_key: str | None = None
-    factories: str = "benchmarks.compare:POLICIES"
+    factories: str = "benchmarks.protocol:POLICIES"
     factory: str | None = None
     agent: tuple[str, str] | None = None
     video: str | None = None
@@ -230,12 +234,40 @@ def run_jobs(
     return [r for n in range(len(jobs)) for r in finished[n]]
 
 
+#: Linux's prctl option: the signal a process gets when its parent ends.
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent(parent: int) -> None:
+    """Worker initializer: end this process when ``parent`` ends, even by SIGKILL (which leaves
+    no chance to stop the workers): Linux's ``PR_SET_PDEATHSIG``, elsewhere a thread that
+    watches ``os.getppid()``."""
+    linux = sys.platform.startswith("linux")
+    if not (linux and ctypes.CDLL(None).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL) == 0):
+        threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+    if os.getppid() != parent:  # it ended before the signal was armed
+        os._exit(1)
+
+
+def _watch_parent(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(1.0)
+    os._exit(1)
+
+
 def _run_on_pool(jobs: list[Job], workers: int) -> Iterator[tuple[int, list[EpisodeResult]]]:
     # Ctrl-C reaches the whole process group: the workers, started while SIGINT is ignored,
-    # inherit that, and the parent alone handles it by stopping them.
+    # inherit that, and the parent alone handles it by stopping them. "spawn": workers start
+    # from a fresh interpreter, whatever this process rendered (GL does not survive fork) and
+    # whatever start method the program chose.
     handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"))
+        pool = ProcessPoolExecutor(
+            workers,
+            mp_context=get_context("spawn"),
+            initializer=_die_with_parent,
+            initargs=(os.getpid(),),
+        )
         pending = {pool.submit(run_job, job): n for n, job in enumerate(jobs)}
     finally:
         signal.signal(signal.SIGINT, handler)

@@ -1,4 +1,4 @@
-"""The comparison harness (benchmarks/compare.py)."""
+"""The comparison harness (benchmarks/compare.py, protocol.py, report.py)."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 import vsenvs
-from benchmarks import compare
-from benchmarks._evaluation import wilson_interval
+from benchmarks import compare, protocol
+from benchmarks._evaluation import Job, wilson_interval
 from vsenvs.catalog import DECLARATIONS, resolve
 
 
@@ -27,12 +27,12 @@ def test_wilson_interval_brackets_the_rate_and_stays_in_unit_interval():
 
 
 def test_every_compared_env_is_declared_and_registered():
-    assert set(compare.POLICIES) <= set(vsenvs.ENV_IDS) == set(DECLARATIONS)
+    assert set(protocol.POLICIES) <= set(vsenvs.ENV_IDS) == set(DECLARATIONS)
     for declaration in DECLARATIONS.values():
         assert (declaration.kind == "goal") == (declaration.task_of is not None)
         assert declaration.task.kind != "goal"
         if declaration.kind != "goal":
-            assert set(declaration.policies) < set(compare.POLICIES[declaration.id])
+            assert set(declaration.policies) < set(protocol.POLICIES[declaration.id])
         for spec in declaration.policies.values():
             assert callable(resolve(spec.target))
         for condition in declaration.conditions.values():
@@ -40,24 +40,24 @@ def test_every_compared_env_is_declared_and_registered():
 
 
 def test_goal_variant_agents_run_under_their_task_conditions():
-    goals = [goal for goal in compare.POLICIES if DECLARATIONS[goal].kind == "goal"]
+    goals = [goal for goal in protocol.POLICIES if DECLARATIONS[goal].kind == "goal"]
     assert goals, "no goal-variant agent shipped"
-    jobs = compare.make_jobs(compare.PROTOCOLS["quick"])
+    jobs = protocol.make_jobs(protocol.PROTOCOLS["quick"])
     for goal in goals:
         task = DECLARATIONS[goal].task
         conditions = {j.condition: j for j in jobs if j.env_id == goal}
         assert set(conditions) == {"nominal", *task.conditions}
         assert conditions["nominal"].env_kwargs == dict(task.nominal)
         assert conditions["nominal"].error_key == task.error_key
-        assert all(name.endswith("+ HER") for name in compare.POLICIES[goal])
+        assert all(name.endswith("+ HER") for name in protocol.POLICIES[goal])
 
 
 @pytest.mark.slow
 def test_quick_comparison_has_a_row_for_every_policy_and_environment(tmp_path, capsys):
     assert compare.main(["--quick", "--workers", "2", "--out", str(tmp_path)]) == 0
     table = (tmp_path / "compare.md").read_text()
-    for env_id in compare.PROTOCOLS["quick"]["envs"]:
-        for policy in compare.POLICIES[env_id]:
+    for env_id in protocol.PROTOCOLS["quick"]["envs"]:
+        for policy in protocol.POLICIES[env_id]:
             row = f"| {env_id.removeprefix('vsenvs/')} | {policy} | nominal |"
             assert row in table
     payload = json.loads((tmp_path / "compare.json").read_text())
@@ -80,7 +80,7 @@ def test_ray_tasks_give_the_same_episodes_as_local_processes():
     from benchmarks._evaluation import run_jobs
 
     policy = "Lyapunov gain (Prop. 3)"
-    jobs = [compare.Job("vsenvs/IBVS3D-v0", policy, (0, 1), env_kwargs={"robot": "ideal"})]
+    jobs = [Job("vsenvs/IBVS3D-v0", policy, (0, 1), env_kwargs={"robot": "ideal"})]
     local = run_jobs(jobs, workers=1)
     on_ray = run_jobs(jobs, ray_address="local")
     assert [r.__dict__ for r in on_ray] == [r.__dict__ for r in local]

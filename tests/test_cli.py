@@ -16,6 +16,7 @@ import pytest
 
 from benchmarks import __main__ as cli
 from benchmarks import compare
+from benchmarks.protocol import make_jobs, protocol_of
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -77,6 +78,7 @@ def test_command_help_is_plain_text(command, capsys):
         (["--seeds", "0,0"], "--seeds: expected"),
         (["--seeds", "0", "--episodes", "3"], "not allowed with"),
         (["--episodes", "0"], "--episodes: must be an integer >= 1"),
+        (["--resume", "--overwrite"], "not allowed with"),
     ],
 )
 def test_bad_compare_arguments_are_argparse_errors(argv, message, capsys):
@@ -103,17 +105,21 @@ def test_a_missing_optional_extra_is_an_argparse_error_naming_it(
     assert not list(tmp_path.iterdir()), "no episode may run before the check"
 
 
+def _protocol(argv: list[str]) -> dict:
+    """The protocol ``compare argv`` runs (as its checks select it)."""
+    args = compare._parser().parse_args(argv)
+    return protocol_of(args.quick, args.full, args.env, args.seeds or args.episodes)
+
+
 def test_seeds_and_episodes_override_the_protocol_and_env_restricts_it():
-    args = compare._parser().parse_args(
-        ["--quick", "--seeds", "3-5", "--env", "vsenvs/CableRobot-v0"]
-    )
-    protocol = compare.protocol_of(args)
+    protocol = _protocol(["--quick", "--seeds", "3-5", "--env", "vsenvs/CableRobot-v0"])
     assert protocol["envs"] == ("vsenvs/CableRobot-v0",)
     assert protocol["nominal"] == protocol["condition"] == (3, 4, 5)
-    args = compare._parser().parse_args(["--episodes", "3", "--full"])
-    assert compare.protocol_of(args)["condition"] == (0, 1, 2)
-    jobs = compare.make_jobs(
-        compare.protocol_of(compare._parser().parse_args(["--env", "vsenvs/CableRobot-v0"])),
+    assert _protocol(["--episodes", "3", "--full"])["condition"] == (0, 1, 2)
+    with pytest.raises(ValueError, match="quick or full"):
+        protocol_of(quick=True, full=True)
+    jobs = make_jobs(
+        _protocol(["--env", "vsenvs/CableRobot-v0"]),
         {"mine": {"factory": "controllers:CableMFPT"}},
     )
     mine = [j for j in jobs if j.policy == "mine"]

@@ -1,8 +1,11 @@
 """``compare`` loses nothing: writable output checked first, episodes logged as jobs finish,
-final files replaced atomically, interrupted runs written and marked incomplete."""
+final files replaced atomically, interrupted runs written and marked incomplete, an earlier
+run's files kept until --resume or --overwrite says otherwise, workers that die with it, and a
+full disk that stops it with a message naming the log."""
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import signal
@@ -13,8 +16,10 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks import compare
+from benchmarks import compare, report
 from benchmarks._evaluation import EpisodeResult
+from benchmarks.protocol import make_jobs
+from benchmarks.report import LOG, atomic_write
 
 ROOT = Path(__file__).resolve().parent.parent
 CABLE = "vsenvs/CableRobot-v0"
@@ -50,7 +55,7 @@ def test_unwritable_output_is_an_argparse_error_before_any_episode(tmp_path, cap
             compare.main(["--env", CABLE, "--out", str(out)])
         assert exit_.value.code == 2
         assert f"--out {out}: cannot write there" in capsys.readouterr().err
-    assert not (tmp_path / "out" / compare.LOG).exists()
+    assert not (tmp_path / "out" / LOG).exists()
 
 
 def test_episodes_are_logged_as_jobs_finish_and_an_interrupted_run_is_marked(
@@ -61,27 +66,28 @@ def test_episodes_are_logged_as_jobs_finish_and_an_interrupted_run_is_marked(
     def jobs_then_interrupt(jobs, workers, ray_address):
         yield 1, [_episode(jobs[1].policy, jobs[1].condition)]
         # The first finished job is on disk before the next one ends.
-        seen_in_log.append((tmp_path / compare.LOG).read_text().splitlines())
+        seen_in_log.append((tmp_path / LOG).read_text().splitlines())
         yield 0, [_episode(jobs[0].policy, jobs[0].condition, s) for s in jobs[0].seeds]
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(compare, "iter_jobs", jobs_then_interrupt)
-    monkeypatch.setattr(compare, "plot", lambda results, out: [])  # plots: the quick test
+    monkeypatch.setattr(report, "iter_jobs", jobs_then_interrupt)
+    monkeypatch.setattr(report, "plot", lambda results, out: [])  # plots: the quick test
     code = compare.main(["--env", CABLE, "--seeds", "0,1", "--out", str(tmp_path)])
     assert code == 130
     first = [json.loads(line) for line in seen_in_log[0]]
     assert [(e["policy"], e["condition"]) for e in first] == [("CableMFPT", "radii 8/10/12 mm")]
-    logged = [json.loads(line) for line in (tmp_path / compare.LOG).read_text().splitlines()]
+    logged = [json.loads(line) for line in (tmp_path / LOG).read_text().splitlines()]
     assert len(logged) == 3
     payload = json.loads((tmp_path / "compare.json").read_text())
     assert payload["complete"] is False
-    assert payload["jobs"] == {"finished": 2, "total": len(compare.make_jobs(payload["protocol"]))}
+    total = len(make_jobs(payload["protocol"]))
+    assert payload["jobs"] == {"finished": 2, "total": total, "resumed": 0}
     # Results are in job order: the nominal job first.
     assert [e["condition"] for e in payload["episodes"]] == ["nominal"] * 2 + ["radii 8/10/12 mm"]
     table = (tmp_path / "compare.md").read_text()
     assert table.startswith("**Incomplete run** (interrupted): 2 of")
     out = capsys.readouterr().out
-    assert out.startswith("**Incomplete run**") and f"wrote {tmp_path / compare.LOG}" in out
+    assert out.startswith("**Incomplete run**") and f"wrote {tmp_path / LOG}" in out
     assert not list(tmp_path.glob(".*.tmp"))
 
 
@@ -90,8 +96,8 @@ def test_a_failing_job_keeps_the_finished_ones_and_is_reported(tmp_path, monkeyp
         yield 0, [_episode(jobs[0].policy)]
         raise RuntimeError("policy exploded")
 
-    monkeypatch.setattr(compare, "iter_jobs", one_then_fail)
-    monkeypatch.setattr(compare, "plot", lambda results, out: [])
+    monkeypatch.setattr(report, "iter_jobs", one_then_fail)
+    monkeypatch.setattr(report, "plot", lambda results, out: [])
     with pytest.raises(RuntimeError, match="policy exploded"):
         compare.main(["--env", CABLE, "--seeds", "0", "--out", str(tmp_path)])
     payload = json.loads((tmp_path / "compare.json").read_text())
@@ -102,11 +108,11 @@ def test_a_failing_job_keeps_the_finished_ones_and_is_reported(tmp_path, monkeyp
 def test_final_files_are_replaced_atomically(tmp_path):
     target = tmp_path / "compare.md"
     target.write_text("previous run")
-    with pytest.raises(OSError), compare._atomic(target) as tmp:
+    with pytest.raises(OSError), atomic_write(target) as tmp:
         tmp.write_text("half a tab")
         raise OSError("disk full")
     assert target.read_text() == "previous run"
-    with compare._atomic(target) as tmp:
+    with atomic_write(target) as tmp:
         assert tmp.parent == target.parent and tmp != target
         tmp.write_text("new run")
         assert target.read_text() == "previous run"
@@ -126,7 +132,7 @@ def test_ctrl_c_stops_a_run_within_seconds_and_writes_what_finished(tmp_path):
         start_new_session=True,
     )
     deadline = time.monotonic() + 60
-    while not (tmp_path / compare.LOG).exists() and time.monotonic() < deadline:
+    while not (tmp_path / LOG).exists() and time.monotonic() < deadline:
         time.sleep(0.2)
     time.sleep(2.0)  # jobs running in both workers
     os.killpg(run.pid, signal.SIGINT)  # as Ctrl-C in a terminal: the whole process group
@@ -138,6 +144,6 @@ def test_ctrl_c_stops_a_run_within_seconds_and_writes_what_finished(tmp_path):
     payload = json.loads((tmp_path / "compare.json").read_text())
     assert payload["complete"] is False
     assert payload["jobs"]["finished"] < payload["jobs"]["total"]
-    logged = (tmp_path / compare.LOG).read_text().splitlines()
+    logged = (tmp_path / LOG).read_text().splitlines()
     assert len(logged) == len(payload["episodes"])
     assert out.startswith("**Incomplete run** (interrupted)")

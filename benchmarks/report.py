@@ -1,0 +1,301 @@
+"""What ``compare`` writes: the episode log, the Markdown table, the JSON payload, the plots.
+
+:func:`atomic_write` is the one way a benchmark replaces a file: written beside it, renamed
+over it, so a reader (or an interrupted run) never sees half a file. :class:`EpisodeLog`
+appends each finished job's episodes to ``compare_episodes.jsonl`` (flushed and fsync'ed); in
+``replace`` mode it writes beside the previous run's log and renames over it only once the
+first job is logged, so an interrupted re-run leaves the earlier log whole.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import json
+import os
+import signal
+import tempfile
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from benchmarks._evaluation import EpisodeResult, Job, as_dicts, iter_jobs, wilson_interval
+from vsenvs.catalog import DECLARATIONS
+
+__all__ = [
+    "EPISODES",
+    "LOG",
+    "RUN_FILES",
+    "TABLE",
+    "VIDEOS",
+    "EpisodeLog",
+    "LogWriteError",
+    "atomic_write",
+    "logged_episodes",
+    "markdown_table",
+    "plot",
+    "previous_run",
+    "read_log",
+    "run_logged",
+    "write_results",
+]
+
+#: The run's files in the output folder.
+LOG, TABLE, EPISODES, VIDEOS = "compare_episodes.jsonl", "compare.md", "compare.json", "videos"
+#: The files that mark a folder as holding a previous run.
+RUN_FILES = (LOG, TABLE, EPISODES)
+
+#: A logged episode's identity: environment, policy, condition, seed.
+EpisodeKey = tuple[str, str, str, int]
+
+
+@contextlib.contextmanager
+def atomic_write(path: Path) -> Iterator[Path]:
+    """A temporary path beside ``path``, renamed to it once written: no half-written file."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+class LogWriteError(OSError):
+    """The episode log could not be written; says where, and whether the disk is full."""
+
+    def __init__(self, path: Path, error: OSError) -> None:
+        reason = "the disk is full" if error.errno == errno.ENOSPC else "an OS error"
+        super().__init__(error.errno, f"{reason}: cannot write {path} ({error})")
+        self.path = path
+
+
+def previous_run(out: Path) -> list[str]:
+    """The previous run's files in ``out`` (made if needed); OSError unless a run can write."""
+    out.mkdir(parents=True, exist_ok=True)
+    with tempfile.NamedTemporaryFile(dir=out):
+        pass
+    for name in RUN_FILES:
+        if (out / name).is_dir():
+            raise IsADirectoryError(f"{out / name} is a folder")
+    return [name for name in RUN_FILES if (out / name).exists()]
+
+
+def read_log(path: Path) -> dict[EpisodeKey, EpisodeResult]:
+    """The episodes of the log at ``path`` by :data:`EpisodeKey` (the last line of a key wins).
+
+    A last line without its newline is a write cut short (a kill, a full disk): ignored. Any
+    other line that is not an episode is a ValueError naming the line.
+    """
+    if not path.exists():
+        return {}
+    lines = path.read_text().split("\n")[:-1]  # a cut-short last line has no "\n"
+    episodes = {}
+    for number, line in enumerate(lines, 1):
+        try:
+            episode = EpisodeResult(**json.loads(line))
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"{path}:{number} is not an episode of compare: {error}") from error
+        episodes[(episode.env_id, episode.policy, episode.condition, episode.seed)] = episode
+    return episodes
+
+
+def logged_episodes(
+    job: Job, logged: dict[EpisodeKey, EpisodeResult]
+) -> list[EpisodeResult] | None:
+    """The episodes of ``job`` (same environment, policy, condition, seeds) in ``logged``, or
+    None if any seed is missing."""
+    found = [logged.get((job.env_id, job.policy, job.condition, seed)) for seed in job.seeds]
+    return None if None in found else found  # type: ignore[return-value]
+
+
+class EpisodeLog(contextlib.AbstractContextManager):
+    """``compare_episodes.jsonl``, opened to append (``resume``) or to replace.
+
+    Replacing writes ``.compare_episodes.jsonl.new`` and renames it over the log once the
+    first job is logged (the file stays open: later jobs go on to the renamed file); closed
+    before that, the new file is deleted and the previous log is untouched. Writes that fail
+    raise :class:`LogWriteError`.
+    """
+
+    def __init__(self, path: Path, resume: bool) -> None:
+        self.path = path
+        self.replaced = resume  # whether ``path`` is the file being written
+        self.jobs = 0  # jobs logged by this run
+        self._writing = path if resume else path.with_name(f".{path.name}.new")
+        try:
+            if resume and path.exists():
+                _drop_cut_short_line(path)
+            self._file: IO[str] = self._writing.open("a" if resume else "w")
+        except OSError as error:
+            raise LogWriteError(self._writing, error) from error
+
+    def append(self, episodes: Iterable[EpisodeResult]) -> None:
+        """Write one finished job's episodes, on disk when this returns."""
+        try:
+            self._file.writelines(json.dumps(e) + "\n" for e in as_dicts(episodes))
+            self._file.flush()
+            os.fsync(self._file.fileno())
+            if not self.replaced:
+                os.replace(self._writing, self.path)
+                self.replaced = True
+        except OSError as error:
+            raise LogWriteError(self._writing, error) from error
+        self.jobs += 1
+
+    def stopped(self, error: LogWriteError, total: int) -> str:
+        """What a run stopped by ``error`` says: where, and what the log holds (not more)."""
+        if self.replaced and self.jobs:
+            held = f"{self.path} holds the episodes of the {self.jobs} jobs logged before"
+        elif self.path.exists():
+            held = f"no episode of this run was logged; {self.path} is as it was"
+        else:
+            held = "no episode of this run was logged"
+        return (
+            f"compare: {error}. The run stopped ({self.jobs} of {total} jobs logged): {held}; "
+            "the table, JSON and plots were not written. Free space, then run again "
+            "(--resume keeps the jobs logged)."
+        )
+
+    def __exit__(self, *exc_info: Any) -> None:
+        with contextlib.suppress(OSError):  # a full disk fails the close too: reported already
+            self._file.close()
+        if not self.replaced:
+            self._writing.unlink(missing_ok=True)
+
+
+def _drop_cut_short_line(path: Path) -> None:
+    """Truncate ``path`` after its last newline (a line cut short is no episode)."""
+    with path.open("rb+") as file:
+        data = file.read()
+        if data and not data.endswith(b"\n"):
+            file.truncate(data.rfind(b"\n") + 1)
+
+
+def _interrupt(signum: int, _frame: Any) -> None:
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+def run_logged(
+    jobs: list[Job], log: EpisodeLog, workers: int, ray_address: str | None
+) -> tuple[dict[int, list[EpisodeResult]], Exception | None]:
+    """Run ``jobs`` (:func:`iter_jobs`), appending each finished job's episodes to ``log``.
+
+    Ctrl-C or SIGTERM stops the run (pending jobs cancelled, running ones stopped); a failing
+    job or log write stops it too and is returned. Returns the logged episodes by job index.
+    """
+    finished: dict[int, list[EpisodeResult]] = {}
+    failure = None
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        with contextlib.closing(iter_jobs(jobs, workers, ray_address)) as done:
+            for n, episodes in done:
+                log.append(episodes)
+                finished[n] = episodes
+    except KeyboardInterrupt:
+        pass
+    except Exception as error:  # a job or the log failed: what finished is still written
+        failure = error
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    return finished, failure
+
+
+def markdown_table(results: list[EpisodeResult]) -> str:
+    """One row per environment x policy x condition (medians over the episodes)."""
+    header = (
+        "| environment | policy | condition | success (95 % CI) | time to tol. median / p90 (s) "
+        "| final error (m) | effort | path | peak \\|a\\|∞ | mean ‖a‖ | saturated |\n"
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n"
+    )
+    rows = []
+    for key, group in _groups(results).items():
+        env_id, policy, condition = key
+        n, k = len(group), sum(r.success for r in group)
+        lo, hi = wilson_interval(k, n)
+        times = [r.time_to_tolerance for r in group if r.time_to_tolerance is not None]
+        t = f"{np.median(times):.2f} / {np.percentile(times, 90):.2f}" if times else "—"
+        med = {f: float(np.median([getattr(r, f) for r in group])) for f in _MEDIANS}
+        rows.append(
+            f"| {env_id.removeprefix('vsenvs/')} | {policy} | {condition} | {k}/{n} "
+            f"({lo:.0%}–{hi:.0%}) | {t} | {med['final_error']:.3g} | {med['effort']:.3g} "
+            f"| {med['path_length']:.3g} | {med['peak_speed']:.2f} | {med['mean_speed']:.2f} "
+            f"| {med['saturation']:.0%} |"
+        )
+    legend = (
+        "\nSuccess: the tolerance was reached (Wilson 95 % interval). Final error: the env's "
+        "translation error (PBVS), e_M (IBVS) or ‖e‖ (cable), in m, or the largest corner error "
+        "in px (IBVS2DArm), at the last step. Effort: "
+        "Σ‖a‖²·T over the episode, a the normalised action; path: Σ|Δ error| (m); "
+        "saturated: fraction of steps with a component at ±1. Medians over episodes.\n"
+    )
+    return header + "\n".join(rows) + "\n" + legend
+
+
+_MEDIANS = ("final_error", "effort", "path_length", "peak_speed", "mean_speed", "saturation")
+
+
+def _groups(results: list[EpisodeResult]) -> dict[tuple[str, str, str], list[EpisodeResult]]:
+    groups: dict[tuple[str, str, str], list[EpisodeResult]] = {}
+    for r in results:
+        groups.setdefault((r.env_id, r.policy, r.condition), []).append(r)
+    return groups
+
+
+def plot(results: list[EpisodeResult], out: Path) -> list[Path]:
+    """Per task: success-vs-time curves and one episode's error trace per policy (the agents
+    of a goal variant on their task's plot)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    nominal = [r for r in results if r.condition == "nominal"]
+    task_of = {r.env_id: DECLARATIONS[r.env_id].task.id for r in nominal}
+    for env_id in dict.fromkeys(task_of.values()):
+        fig, (ax_s, ax_e) = plt.subplots(1, 2, figsize=(11, 4))
+        runs = [r for r in nominal if task_of[r.env_id] == env_id]
+        for (_, policy, _), group in _groups(runs).items():
+            times = sorted(r.time_to_tolerance for r in group if r.time_to_tolerance is not None)
+            period = group[0].control_period
+            horizon = max(len(r.trace) for r in group) * period
+            ts = np.geomspace(period, horizon, 200)
+            ax_s.plot(
+                ts, [np.searchsorted(times, t, side="right") / len(group) for t in ts], label=policy
+            )
+            first = group[0]
+            ax_e.semilogy(np.arange(1, len(first.trace) + 1) * period, first.trace, label=policy)
+        ax_s.set(
+            xscale="log",
+            xlabel="time (s)",
+            ylabel="fraction at tolerance",
+            ylim=(-0.02, 1.02),
+            title=f"{env_id}: success vs time",
+        )
+        ax_e.set(xlabel="time (s)", ylabel="true error (m)", title=f"seed {nominal[0].seed}: error")
+        ax_s.legend(fontsize=8)
+        ax_e.legend(fontsize=8)
+        fig.tight_layout()
+        path = out / f"compare_{env_id.removeprefix('vsenvs/')}.png"
+        with atomic_write(path) as tmp:
+            fig.savefig(tmp, dpi=100, format="png")
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def write_results(
+    out: Path, payload: dict[str, Any], results: list[EpisodeResult], note: str
+) -> list[Path]:
+    """compare.md (``note`` above the table, also printed), compare.json and the plots,
+    each replaced atomically; returns the paths written, videos included."""
+    table = note + markdown_table(results)
+    print(table)
+    paths = [out / TABLE, out / EPISODES]
+    with atomic_write(paths[0]) as tmp:
+        tmp.write_text(table)
+    with atomic_write(paths[1]) as tmp:
+        tmp.write_text(json.dumps(payload | {"episodes": as_dicts(results)}, indent=1))
+    return paths + plot(results, out) + sorted((out / VIDEOS).glob("*.mp4"))
