@@ -66,9 +66,9 @@ class LogWriteError(OSError):
     """The episode log could not be written; says where, and whether the disk is full."""
 
     def __init__(self, path: Path, error: OSError) -> None:
-        reason = "the disk is full" if error.errno == errno.ENOSPC else "an OS error"
-        super().__init__(error.errno, f"{reason}: cannot write {path} ({error})")
-        self.path = path
+        reason = "the disk is full: " if error.errno == errno.ENOSPC else ""
+        super().__init__(f"{reason}cannot write {path} ({error.strerror or error})")
+        self.errno, self.path = error.errno, path
 
 
 def previous_run(out: Path) -> list[str]:
@@ -139,7 +139,7 @@ class EpisodeLog(contextlib.AbstractContextManager):
             os.fsync(self._file.fileno())
             if not self.replaced:
                 os.replace(self._writing, self.path)
-                self.replaced = True
+                self.replaced, self._writing = True, self.path
         except OSError as error:
             raise LogWriteError(self._writing, error) from error
         self.jobs += 1

@@ -147,3 +147,162 @@ def test_ctrl_c_stops_a_run_within_seconds_and_writes_what_finished(tmp_path):
     logged = (tmp_path / LOG).read_text().splitlines()
     assert len(logged) == len(payload["episodes"])
     assert out.startswith("**Incomplete run** (interrupted)")
+
+
+def _fake_run(tmp_path: Path, monkeypatch, jobs_done: int | None = None) -> list[str]:
+    """Run compare on the cable env with episodes made up in place of the jobs: all of them, or
+    ``jobs_done`` then an interrupt; returns the policies and conditions of the jobs it got."""
+    given = []
+
+    def made_up(jobs, workers, ray_address):
+        given.extend(f"{job.policy}/{job.condition}" for job in jobs)
+        for n, job in enumerate(jobs[:jobs_done]):
+            yield n, [_episode(job.policy, job.condition, seed) for seed in job.seeds]
+        if jobs_done is not None:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(report, "iter_jobs", made_up)
+    monkeypatch.setattr(report, "plot", lambda results, out: [])
+    return given
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+def test_an_occupied_out_is_refused_and_an_overwrite_stopped_early_changes_nothing(
+    tmp_path, monkeypatch, capsys
+):
+    argv = ["--env", CABLE, "--seeds", "0", "--out", str(tmp_path)]
+    _fake_run(tmp_path, monkeypatch)
+    assert compare.main(argv) == 0
+    before = _files(tmp_path)
+    assert set(before) == {LOG, "compare.md", "compare.json"}
+    with pytest.raises(SystemExit) as exit_:
+        compare.main(argv)
+    assert exit_.value.code == 2
+    assert "holds a previous run" in capsys.readouterr().err
+    _fake_run(tmp_path, monkeypatch, jobs_done=0)  # interrupted before a job finished
+    assert compare.main([*argv, "--overwrite"]) == 130
+    assert "untouched" in capsys.readouterr().err
+    assert _files(tmp_path) == before
+    _fake_run(tmp_path, monkeypatch, jobs_done=1)  # one job finished: now it is replaced
+    assert compare.main([*argv, "--overwrite"]) == 130
+    assert len((tmp_path / LOG).read_text().splitlines()) == 1
+    assert json.loads((tmp_path / "compare.json").read_text())["jobs"]["finished"] == 1
+    assert set(_files(tmp_path)) == set(before)
+
+
+def test_resume_skips_the_jobs_in_the_log_and_appends_the_others(tmp_path, monkeypatch):
+    argv = ["--env", CABLE, "--seeds", "0,1", "--out", str(tmp_path)]
+    first = _fake_run(tmp_path, monkeypatch, jobs_done=2)
+    assert compare.main(argv) == 130
+    with (tmp_path / LOG).open("a") as log:
+        log.write('{"env_id": "cut short')  # a kill in the middle of a write
+    logged = (tmp_path / LOG).read_text().splitlines()[:-1]
+    second = _fake_run(tmp_path, monkeypatch)
+    assert compare.main([*argv, "--resume"]) == 0
+    assert second == first[2:]
+    lines = (tmp_path / LOG).read_text().splitlines()
+    assert lines[: len(logged)] == logged and all(json.loads(line) for line in lines)
+    payload = json.loads((tmp_path / "compare.json").read_text())
+    assert payload["complete"] is True and payload["jobs"]["resumed"] == 2
+    assert len(payload["episodes"]) == len(lines)
+    # Other seeds are other jobs: nothing of the log is theirs.
+    third = _fake_run(tmp_path, monkeypatch)
+    assert compare.main(["--env", CABLE, "--seeds", "2", "--out", str(tmp_path), "--resume"]) == 0
+    assert third == first
+
+
+def test_a_full_disk_stops_the_run_with_a_message_naming_the_log(tmp_path, monkeypatch, capsys):
+    (tmp_path / f".{LOG}.new").symlink_to("/dev/full")  # where a new run writes its log
+    _fake_run(tmp_path, monkeypatch)
+    assert compare.main(["--env", CABLE, "--seeds", "0", "--out", str(tmp_path)]) == 1
+    message = capsys.readouterr().err
+    assert "the disk is full" in message and str(tmp_path / f".{LOG}.new") in message
+    assert "no episode of this run was logged" in message and "not written" in message
+    assert "their episodes are in" not in message
+    assert not (tmp_path / LOG).exists() and not (tmp_path / "compare.json").exists()
+
+
+def test_a_full_disk_after_some_jobs_says_what_the_log_holds(tmp_path, monkeypatch, capsys):
+    real_fsync, calls = os.fsync, []
+
+    def fsync_fills_the_disk(fd):
+        calls.append(fd)
+        if len(calls) > 1:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        real_fsync(fd)
+
+    monkeypatch.setattr(report.os, "fsync", fsync_fills_the_disk)
+    _fake_run(tmp_path, monkeypatch)
+    assert compare.main(["--env", CABLE, "--seeds", "0", "--out", str(tmp_path)]) == 1
+    message = capsys.readouterr().err
+    assert f"the disk is full: cannot write {tmp_path / LOG}" in message
+    assert "holds the episodes of the 1 jobs logged before" in message
+    assert not (tmp_path / "compare.json").exists()
+
+
+def _children(pid: int) -> list[int]:
+    """The live (not zombie) processes whose parent is ``pid``."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            found.append(int(stat.parent.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def _start(tmp_path: Path, *flags: str) -> subprocess.Popen:
+    command = [sys.executable, "-m", "benchmarks", "compare", "--env", CABLE, "--seeds", "0"]
+    return subprocess.Popen(
+        [*command, "--workers", "2", "--out", str(tmp_path), *flags],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+
+
+def _wait_for_workers(run: subprocess.Popen, n: int = 2) -> list[int]:
+    deadline = time.monotonic() + 60
+    while len(children := _children(run.pid)) < n + 1 and time.monotonic() < deadline:
+        time.sleep(0.1)  # the workers and multiprocessing's resource tracker
+    assert len(children) >= n + 1, run.stderr.read() if run.poll() is not None else children
+    return children
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
+def test_the_workers_die_with_a_killed_compare(tmp_path):
+    run = _start(tmp_path)
+    children = _wait_for_workers(run)
+    run.kill()  # SIGKILL: no handler of compare runs
+    run.wait(timeout=30)
+    deadline = time.monotonic() + 30
+    while any(map(_alive, children)) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not [pid for pid in children if _alive(pid)]
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
+def test_an_interrupted_rerun_leaves_the_finished_runs_files_whole(tmp_path, monkeypatch):
+    _fake_run(tmp_path, monkeypatch)
+    assert compare.main(["--env", CABLE, "--seeds", "0", "--out", str(tmp_path)]) == 0
+    before = _files(tmp_path)
+    run = _start(tmp_path, "--overwrite")
+    _wait_for_workers(run)
+    os.killpg(run.pid, signal.SIGINT)  # Ctrl-C as the jobs start
+    _, err = run.communicate(timeout=60)
+    assert run.returncode == 130, err
+    assert _files(tmp_path) == before
