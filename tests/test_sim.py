@@ -1,9 +1,11 @@
 """The MuJoCo facade: assets, composition, frame conversion against rendered images, pickling."""
 
 import ast
+import os
 import pickle
 import subprocess
 import sys
+from pathlib import Path
 
 import cv2
 import mujoco
@@ -159,7 +161,7 @@ spec = mujoco.MjSpec()
 spec.worldbody.add_camera(name="eye", pos=[0, 0, 1])
 sim = S.Simulation(spec)
 assert sim.render("eye", 32, 24).shape == (24, 32, 3)
-assert multiprocessing.get_start_method() == "forkserver"  # chosen by the first renderer
+assert multiprocessing.get_start_method(allow_none=True) is None  # rendering chose none
 
 
 def child(queue):
@@ -192,3 +194,55 @@ def test_a_child_forked_after_rendering_drops_inherited_renderers_and_refuses_to
     assert (inherited, after_close) == (1, 0)
     assert "forked after its parent rendered" in message and "forkserver" in message
     assert done.stdout.splitlines()[1] == "(24, 32, 3)"
+
+
+RENDER = """
+import multiprocessing, gymnasium as gym, vsenvs
+
+env = gym.make("vsenvs/CableRobot-v0", render_mode="rgb_array")
+env.reset(seed=0)
+assert env.render().ndim == 3
+assert multiprocessing.get_start_method(allow_none=True) is None  # rendering chose none
+env.close()
+"""
+# A script without a main guard: async workers that do not render start as usual (fork).
+UNGUARDED = (
+    RENDER
+    + """
+vec = gym.make_vec("vsenvs/CableRobot-v0", 2, vectorization_mode="async")
+print(vec.reset(seed=0)[0].shape)
+vec.close()
+"""
+)
+# Workers that render after their parent did start from a forkserver, which (like spawn)
+# imports the main module: the script renders only under its main guard.
+GUARDED = "if __name__ == '__main__':\n" + "\n".join(f"    {line}" for line in RENDER.split("\n"))
+GUARDED += """
+    vec = gym.make_vec(
+        "vsenvs/CableRobot-v0", 2, vectorization_mode="async",
+        vector_kwargs={"context": "forkserver"}, render_mode="rgb_array",
+    )
+    vec.reset(seed=0)
+    print([frame.ndim for frame in vec.call("render")])
+    vec.close()
+"""
+
+
+@pytest.mark.parametrize(("script", "printed"), [(UNGUARDED, "(2, "), (GUARDED, "[3, 3]")])
+def test_rendering_leaves_the_start_method_and_async_vector_envs_work_after_it(
+    script, printed, tmp_path
+):
+    """A render once switched the process to forkserver: an unguarded script then re-ran itself
+    in every worker and failed in its bootstrapping phase."""
+    path = tmp_path / "user_script.py"
+    path.write_text(script)
+    root = str(Path(__file__).resolve().parent.parent)  # this checkout's vsenvs
+    done = subprocess.run(
+        [sys.executable, str(path)],
+        capture_output=True,
+        text=True,
+        timeout=180,
+        env={**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])},
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.startswith(printed)

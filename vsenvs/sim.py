@@ -20,10 +20,10 @@ GL contexts belong to the process that made them. Renderers are recorded with th
 id: in a forked child the inherited ones are dropped without touching their context. A
 process forked after its parent made a GL context cannot make one of its own (Mesa's
 software rasteriser and GPU drivers keep threads and state that do not survive ``fork``; it
-blocks forever), so :meth:`Simulation.render` refuses there with a ``RuntimeError``, and the
-first renderer of a process sets :mod:`multiprocessing`'s start method to ``"forkserver"``
-where the program has not chosen one: Gymnasium's ``AsyncVectorEnv`` then starts its workers
-from a process without GL state.
+blocks forever), so :meth:`Simulation.render` refuses there with a ``RuntimeError``. Rendering
+changes no global state (not :mod:`multiprocessing`'s start method): workers that render after
+their parent did start with ``"forkserver"`` or ``"spawn"``, e.g. Gymnasium's
+``AsyncVectorEnv(..., context="forkserver")`` (docs/architecture.md).
 
 ``render_mode="human"``: :meth:`Simulation.show` opens MuJoCo's passive viewer
 (``mujoco.viewer.launch_passive``), which needs a display (:func:`has_display`).
@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import contextlib
 import importlib.resources
-import multiprocessing
 import os
 from pathlib import Path
 from typing import Any
@@ -79,15 +78,12 @@ def _claim_gl() -> None:
     global _gl_pid
     if _gl_pid is None:
         _gl_pid = os.getpid()
-        if multiprocessing.get_start_method(allow_none=True) is None:
-            with contextlib.suppress(ValueError):  # no forkserver on this platform
-                multiprocessing.set_start_method("forkserver")
     elif _gl_pid != os.getpid():
         raise RuntimeError(
             "cannot render in a process forked after its parent rendered (the GL driver does "
             "not survive fork and would block forever); start worker processes with "
             "'forkserver' or 'spawn', e.g. multiprocessing.set_start_method('forkserver') or "
-            "gym.make_vec(..., vectorization_kwargs={'context': 'forkserver'})"
+            "gym.make_vec(..., vector_kwargs={'context': 'forkserver'})"
         )
 
 
