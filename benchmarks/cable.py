@@ -29,6 +29,7 @@ from tqdm import tqdm
 
 import vsenvs  # noqa: F401  (registers the IDs)
 from benchmarks import command_parser
+from benchmarks._files import save_figure, write_text
 from benchmarks._provenance import provenance
 from controllers import CableMFPT
 from vsenvs.envs.cable_robot import P0, PT
@@ -212,9 +213,7 @@ def plot_fig5(runs: dict[str, dict], path: Path) -> None:
     ax.set_box_aspect(np.ptp(np.vstack([PAPER_MOTORS, [0.0, 0.0, 0.0]]), axis=0))
     ax.view_init(elev=25, azim=-130)
     ax.legend(loc="upper left", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, dpi=120)
 
 
 def plot_fig4(runs: dict[str, dict], path: Path) -> None:
@@ -231,9 +230,7 @@ def plot_fig4(runs: dict[str, dict], path: Path) -> None:
         ax.axhline(PT[i] if i < 3 else TOL, ls=":", color="tab:orange")
         ax.set(xlabel="step", ylabel=label)
     axes[3].legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, dpi=120)
 
 
 def main(argv: list[str]) -> int:
@@ -303,6 +300,6 @@ def main(argv: list[str]) -> int:
             "Provenance: " + ", ".join(f"{k} {v}" for k, v in meta.items()),
         ]
     )
-    (args.out / "cable.md").write_text(report + "\n")
+    write_text(args.out / "cable.md", report + "\n")
     print(report)
     return 0

@@ -53,7 +53,6 @@ from typing import Any
 
 import vsenvs
 from benchmarks import command_parser
-from benchmarks._provenance import provenance
 from benchmarks.protocol import POLICIES, make_jobs, protocol_of
 from benchmarks.report import (
     EpisodeLog,
@@ -287,21 +286,14 @@ def main(argv: list[str]) -> int:
         if failure is not None:
             raise failure
         return 130
-    note = (
-        ""
-        if complete
-        else f"**Incomplete run** ({'a job failed' if failure else 'interrupted'}): "
-        f"{len(finished)} of {len(jobs)} jobs finished; their episodes are in {LOG}.\n\n"
-    )
-    payload = {
+    run = {
         "complete": complete,
         "jobs": {"finished": len(finished), "total": len(jobs), "resumed": resumed},
-        "provenance": provenance(),
         "protocol": protocol,
         "users": extra,
     }
     results = [r for n in sorted(finished) for r in finished[n]]
-    for path in [*write_results(args.out, payload, results, note), args.out / LOG]:
+    for path in write_results(args.out, results, run, failure):
         print(f"wrote {path}")
     if failure is not None:
         raise failure

@@ -27,6 +27,7 @@ from tqdm import tqdm
 
 import vsenvs  # noqa: F401  (registers the environments)
 from benchmarks import command_parser
+from benchmarks._files import save_figure, write_text
 from benchmarks._provenance import provenance
 from controllers import IBVSClassic, IBVSLyapunovGain, project_error, sampled_step
 from controllers.geometry import log_so3
@@ -272,9 +273,7 @@ def plot_campaign(runs: dict, path: Path) -> None:
     axes[0, 1].set(xlabel="t (s)", ylabel="‖e‖ (m)", yscale="log", title="error norm")
     axes[1, 0].set(xlabel="t (s)", ylabel="α = ‖e‖/‖e_I‖", yscale="log", title="α (Fig. 9)")
     axes[1, 1].set(xlabel="t (s)", ylabel="‖v‖ (m/s), ‖ω‖/7.5 (dotted)", title="velocities")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
 
 
 def plot_tracking(run: dict, path: Path) -> None:
@@ -296,9 +295,7 @@ def plot_tracking(run: dict, path: Path) -> None:
         axes[col, 1].plot(t[1:], run["limits"][:, col], "k--")
         axes[col, 1].set(ylabel=label, title="command and limit (Fig. 14)")
     axes[1, 1].set(xlabel="t (s)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
 
 
 def main(argv: list[str]) -> int:
@@ -342,7 +339,7 @@ def main(argv: list[str]) -> int:
     for title, body in sections:
         text += [f"## {title}", "", *body, ""]
     text += ["```json", json.dumps(provenance(), indent=1), "```"]
-    (args.out / "ibvs.md").write_text("\n".join(text) + "\n")
+    write_text(args.out / "ibvs.md", "\n".join(text) + "\n")
     print("\n".join(text))
     return 0
 

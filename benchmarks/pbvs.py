@@ -33,6 +33,7 @@ from tqdm import tqdm
 
 import vsenvs  # noqa: F401  (registers the IDs)
 from benchmarks import command_parser
+from benchmarks._files import save_figure, write_text
 from benchmarks._provenance import provenance
 from controllers import PBVSMFPT, PBVSGradient, certify_nonsingularity
 from vsenvs.envs.pbvs_arm import RPY_BOUNDS, SCENARIOS, XYZ_BOUNDS
@@ -339,9 +340,7 @@ def plot_fig5(runs: dict, path: Path) -> None:
         ax.set_xlabel("time (s)")
     axes[0, 0].legend(fontsize=7)
     fig.suptitle("PBVSArm-v0: components of y (true), tolerance bands in red (000 Fig. 5)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
 
 
 def plot_fig4(path: Path) -> None:
@@ -359,9 +358,7 @@ def plot_fig4(path: Path) -> None:
         k_shown = min(k, len(norms) - 1)
         ax.set_title(f"t = {k_shown * run['period']:.1f} s, |y| = {norms[k_shown]:.3f}")
         ax.axis("off")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save_figure(fig, path, dpi=100)
 
 
 def main(argv: list[str]) -> int:
@@ -397,6 +394,6 @@ def main(argv: list[str]) -> int:
         "",
     ]
     text += ["```json", json.dumps(provenance(), indent=1), "```"]
-    (args.out / "pbvs.md").write_text("\n".join(text) + "\n")
+    write_text(args.out / "pbvs.md", "\n".join(text) + "\n")
     print("\n".join(text))
     return 0

@@ -1,10 +1,11 @@
 """What ``compare`` writes: the episode log, the Markdown table, the JSON payload, the plots.
 
-:func:`atomic_write` is the one way a benchmark replaces a file: written beside it, renamed
-over it, so a reader (or an interrupted run) never sees half a file. :class:`EpisodeLog`
-appends each finished job's episodes to ``compare_episodes.jsonl`` (flushed and fsync'ed); in
-``replace`` mode it writes beside the previous run's log and renames over it only once the
-first job is logged, so an interrupted re-run leaves the earlier log whole.
+Every file is replaced atomically (:mod:`benchmarks._files`, as in every benchmark): written
+beside it and renamed over it, so a reader (or an interrupted run) never sees half a file.
+:class:`EpisodeLog` appends each finished job's episodes to ``compare_episodes.jsonl``
+(flushed and fsync'ed); in ``replace`` mode it writes beside the previous run's log and
+renames over it only once the first job is logged, so an interrupted re-run leaves the
+earlier log whole.
 """
 
 from __future__ import annotations
@@ -15,13 +16,15 @@ import json
 import os
 import signal
 import tempfile
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable
 from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
 
 from benchmarks._evaluation import EpisodeResult, Job, as_dicts, iter_jobs, wilson_interval
+from benchmarks._files import save_figure, write_text
+from benchmarks._provenance import provenance
 from vsenvs.catalog import DECLARATIONS
 
 __all__ = [
@@ -32,7 +35,6 @@ __all__ = [
     "VIDEOS",
     "EpisodeLog",
     "LogWriteError",
-    "atomic_write",
     "logged_episodes",
     "markdown_table",
     "plot",
@@ -49,17 +51,6 @@ RUN_FILES = (LOG, TABLE, EPISODES)
 
 #: A logged episode's identity: environment, policy, condition, seed.
 EpisodeKey = tuple[str, str, str, int]
-
-
-@contextlib.contextmanager
-def atomic_write(path: Path) -> Iterator[Path]:
-    """A temporary path beside ``path``, renamed to it once written: no half-written file."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
 
 
 class LogWriteError(OSError):
@@ -277,25 +268,30 @@ def plot(results: list[EpisodeResult], out: Path) -> list[Path]:
         ax_e.set(xlabel="time (s)", ylabel="true error (m)", title=f"seed {nominal[0].seed}: error")
         ax_s.legend(fontsize=8)
         ax_e.legend(fontsize=8)
-        fig.tight_layout()
         path = out / f"compare_{env_id.removeprefix('vsenvs/')}.png"
-        with atomic_write(path) as tmp:
-            fig.savefig(tmp, dpi=100, format="png")
-        plt.close(fig)
+        save_figure(fig, path, dpi=100)
         paths.append(path)
     return paths
 
 
 def write_results(
-    out: Path, payload: dict[str, Any], results: list[EpisodeResult], note: str
+    out: Path, results: list[EpisodeResult], run: dict[str, Any], failure: Exception | None
 ) -> list[Path]:
-    """compare.md (``note`` above the table, also printed), compare.json and the plots,
-    each replaced atomically; returns the paths written, videos included."""
+    """compare.md (the table, below a note if the run is incomplete; also printed),
+    compare.json (``run``'s fields, provenance, episodes) and the plots, each replaced
+    atomically; returns the paths written, the videos and the log included."""
+    jobs = run["jobs"]
+    note = (
+        ""
+        if run["complete"]
+        else f"**Incomplete run** ({'a job failed' if failure else 'interrupted'}): "
+        f"{jobs['finished']} of {jobs['total']} jobs finished; their episodes are in {LOG}.\n\n"
+    )
     table = note + markdown_table(results)
     print(table)
     paths = [out / TABLE, out / EPISODES]
-    with atomic_write(paths[0]) as tmp:
-        tmp.write_text(table)
-    with atomic_write(paths[1]) as tmp:
-        tmp.write_text(json.dumps(payload | {"episodes": as_dicts(results)}, indent=1))
-    return paths + plot(results, out) + sorted((out / VIDEOS).glob("*.mp4"))
+    write_text(paths[0], table)
+    payload = run | {"provenance": provenance(), "episodes": as_dicts(results)}
+    write_text(paths[1], json.dumps(payload, indent=1))
+    videos = sorted((out / VIDEOS).glob("*.mp4"))
+    return paths + plot(results, out) + videos + ([out / LOG] if (out / LOG).exists() else [])

@@ -19,6 +19,7 @@ import numpy as np
 
 from benchmarks import command_parser
 from benchmarks._evaluation import wilson_interval
+from benchmarks._files import write_text
 from benchmarks.agents import MODELS
 
 #: The final-evaluation records of the seeds that are not shipped: ``<algo>/<env>-seed<k>.json``.
@@ -81,7 +82,7 @@ def main(argv: list[str]) -> int:
     np.random.seed(0)  # noqa: NPY002
     table = f"## {args.algo.upper()} across training seeds\n\n" + iqm_table(runs)
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "seeds.md").write_text(table)
+    write_text(args.out / "seeds.md", table)
     print(table)
     print(f"wrote {args.out / 'seeds.md'}")
     return 0

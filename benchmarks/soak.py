@@ -24,6 +24,7 @@ from tqdm import tqdm
 
 import vsenvs  # noqa: F401  (registers the IDs)
 from benchmarks import command_parser
+from benchmarks._files import save_figure, write_text
 
 #: Steps of one row of the table and of the growth figure.
 BLOCK = 10_000
@@ -104,9 +105,7 @@ def plot(samples: dict[str, list], path: Path, title: str) -> None:
     bottom.set_ylabel("open file descriptors")
     bottom.set_xlabel("environment steps")
     top.set_title(title, fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, dpi=120)
 
 
 def main(argv: list[str]) -> int:
@@ -124,7 +123,7 @@ def main(argv: list[str]) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     title = f"{ENV_ID} {ENV_KWARGS}: {args.steps:,} steps, {samples['resets'][0]} resets"
     plot(samples, args.out / "soak.png", title.replace(": ", "\n"))
-    (args.out / "soak.json").write_text(json.dumps({"env": ENV_ID, **samples}, indent=1))
+    write_text(args.out / "soak.json", json.dumps({"env": ENV_ID, **samples}, indent=1))
     print(f"## Soak: {title}\n")
     print("\n".join(table(samples)))
     print(f"\nwrote {args.out / 'soak.png'} and {args.out / 'soak.json'}")

@@ -41,6 +41,7 @@ from tqdm import tqdm
 
 import vsenvs  # noqa: F401  (registers the IDs)
 from benchmarks import command_parser
+from benchmarks._files import write_text
 from benchmarks._provenance import provenance
 from benchmarks.pbvs import scenario_kwargs
 from controllers import PBVSMFPT, min_norm_point, omega
@@ -578,6 +579,6 @@ def main(argv: list[str]) -> int:
         json.dumps(provenance(), indent=1),
         "```",
     ]
-    (args.out / "speed.md").write_text("\n".join(text) + "\n")
+    write_text(args.out / "speed.md", "\n".join(text) + "\n")
     print("\n".join(text))
     return 0

@@ -18,8 +18,9 @@ import pytest
 
 from benchmarks import compare, report
 from benchmarks._evaluation import EpisodeResult
+from benchmarks._files import atomic_write
 from benchmarks.protocol import make_jobs
-from benchmarks.report import LOG, atomic_write
+from benchmarks.report import LOG
 
 ROOT = Path(__file__).resolve().parent.parent
 CABLE = "vsenvs/CableRobot-v0"
