@@ -276,12 +276,24 @@ def _start(tmp_path: Path, *flags: str) -> subprocess.Popen:
     )
 
 
+def _is_worker(pid: int) -> bool:
+    try:
+        return b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return False
+
+
 def _wait_for_workers(run: subprocess.Popen, n: int = 2) -> list[int]:
+    """The children of ``run`` (its ``n`` workers, multiprocessing's resource tracker) once
+    its workers have started."""
     deadline = time.monotonic() + 60
-    while len(children := _children(run.pid)) < n + 1 and time.monotonic() < deadline:
-        time.sleep(0.1)  # the workers and multiprocessing's resource tracker
-    assert len(children) >= n + 1, run.stderr.read() if run.poll() is not None else children
-    return children
+    while time.monotonic() < deadline and run.poll() is None:
+        children = _children(run.pid)
+        if sum(map(_is_worker, children)) >= n:
+            return children
+        time.sleep(0.1)
+    ended = run.poll() is not None
+    raise AssertionError(f"no {n} workers started: {run.stderr.read() if ended else ''}")
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
