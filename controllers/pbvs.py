@@ -49,7 +49,8 @@ class PBVSMFPT(Policy):
     Args:
         rpy_bounds: bounds on the hand-eye angles (alpha, beta, gamma), rad: a pair ``(lo, hi)``
             or a ``(3, 2)`` array, strictly inside ``(-pi/2, pi/2)``.
-        xyz_bounds: bounds on the hand-eye translation (x, y, z), m, same shapes.
+        xyz_bounds: bounds on the hand-eye translation (x, y, z), m, same shapes, strictly
+            inside ``(-2, 2)`` m (:data:`controllers.pbvs_polytope.MAX_TRANSLATION`).
         eta: gain of Eq. (30), 1/s (> 0). Remark 4: keep ``eta * control_period`` below ~1.5.
         action_scale: physical units per unit action, ``(6,)`` (m/s, rad/s).
         solver: ``"exact"`` (Wolfe's algorithm) or a ``qpsolvers`` backend name, which solves
@@ -83,10 +84,8 @@ class PBVSMFPT(Policy):
         super().__init__(action_scale, (6,), 6)
         eta = real("eta", eta, 0.0, low_open=True)
         self.error_coordinates = choice("error_coordinates", error_coordinates, ["log", "euler"])
-        _check_bounds("rpy_bounds", rpy_bounds)
-        _check_bounds("xyz_bounds", xyz_bounds)
+        self.factors = pbvs_factors(rpy_bounds, xyz_bounds)  # validates both
         solver = choice("solver", solver, ["exact", *qpsolvers.available_solvers])
-        self.factors = pbvs_factors(rpy_bounds, xyz_bounds)
         self.rpy_bounds, self.xyz_bounds = rpy_bounds, xyz_bounds
         v0 = certify_nonsingularity(rpy_bounds)  # mu0's search waits for guaranteed_rate
         if v0.v0_lower <= 0.0:
@@ -255,19 +254,6 @@ def calibrated_hand_eye(
     rotation = exp_so3(angle * axis / np.linalg.norm(axis))
     H = np.asarray(hand_eye, dtype=float)
     return pose(H[:3, :3] @ rotation, H[:3, 3] + distance * direction / np.linalg.norm(direction))
-
-
-def _check_bounds(name: str, bounds: Any) -> None:
-    """Kind and shape of hand-eye bounds: a pair ``(lo, hi)`` or a ``(3, 2)`` array.
-
-    Order and range (``lo <= hi``, angles inside ``(-pi/2, pi/2)``) are checked by
-    :func:`controllers.pbvs_polytope.pbvs_factors`.
-    """
-    try:
-        pair = np.ndim(bounds) == 1
-    except ValueError:  # ragged nested sequence
-        pair = False
-    vector(name, bounds, (2,) if pair else (3, 2))
 
 
 def _check_sampling(name: str, gain: float, period: float, limit: float) -> None:

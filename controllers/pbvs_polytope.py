@@ -24,10 +24,12 @@ from typing import NamedTuple
 import numpy as np
 from scipy.optimize import minimize
 
+from controllers import validate
 from controllers.geometry import hat, ypr_rotation
 from controllers.min_norm_point import min_norm_point
 
 __all__ = [
+    "MAX_TRANSLATION",
     "Certificate",
     "PolytopeFactors",
     "certify_nonsingularity",
@@ -41,6 +43,11 @@ __all__ = [
 ]
 
 Bounds = tuple[float, float] | np.ndarray
+
+MAX_TRANSLATION = 2.0
+"""Bound (m) on every hand-eye translation bound: a camera on the flange sits within the arm's
+reach (Table 1's widest box, XYZ-b, ends at 0.5 m). Far beyond it ``mu0`` (Remark 5) is
+negligible, and at 1e300 m the certificate's products overflow (numpy's LinAlgError)."""
 
 _V0_GRID = 4000  # Fibonacci points on the half sphere S^2 (z and -z give the same distance)
 _MU0_SAMPLES = 3000  # Gaussian samples on S^5
@@ -77,7 +84,7 @@ def q_box(rpy_bounds: Bounds) -> np.ndarray:
     ``rpy_bounds``: a pair ``(lo, hi)`` (rad) for all three angles, or a ``(3, 2)`` array for
     ``(alpha, beta, gamma)``; every bound strictly inside ``(-pi/2, pi/2)``.
     """
-    b = _parse_bounds(rpy_bounds, "rpy_bounds", half_width=np.pi / 2)
+    b = _angle_bounds(rpy_bounds)
     lo, hi = b[:, 0], b[:, 1]
     c_lo = np.minimum(np.cos(lo), np.cos(hi))
     c_hi = np.where((lo <= 0.0) & (hi >= 0.0), 1.0, np.maximum(np.cos(lo), np.cos(hi)))
@@ -104,7 +111,8 @@ def pbvs_factors(rpy_bounds: Bounds, xyz_bounds: Bounds) -> PolytopeFactors:
     """The 64 ``R_k`` (Eq. (24)) and 8 ``t_i`` (Eqs. (25)-(27)) behind the 512 vertices.
 
     ``xyz_bounds``: a pair ``(lo, hi)`` (m) for all three axes, or a ``(3, 2)`` array for
-    ``(x, y, z)``. Vertex ``j = 8 k + i`` of :func:`pbvs_polytope` is ``M_{k,i}``.
+    ``(x, y, z)``, every bound strictly inside ``(-MAX_TRANSLATION, MAX_TRANSLATION)``. Vertex
+    ``j = 8 k + i`` of :func:`pbvs_polytope` is ``M_{k,i}``.
     """
     R = _rotation_vertices(rpy_bounds)
     t = _translation_vertices(xyz_bounds)
@@ -123,8 +131,10 @@ def pbvs_polytope(rpy_bounds: Bounds, xyz_bounds: Bounds) -> np.ndarray:
     :func:`pbvs_factors` (m).
 
     Raises:
-        ValueError: malformed bounds, ``lo > hi``, non-finite values, or angles outside
-            ``(-pi/2, pi/2)`` (the range where the q-box of Eqs. (20)-(22) is valid).
+        TypeError: bounds that are not real numbers (strings, booleans), named.
+        ValueError: malformed bounds, ``lo > hi``, non-finite values, angles outside
+            ``(-pi/2, pi/2)`` (the range where the q-box of Eqs. (20)-(22) is valid) or
+            translations outside ``(-MAX_TRANSLATION, MAX_TRANSLATION)``, named.
     """
     R, t = pbvs_factors(rpy_bounds, xyz_bounds)[:2]
     RT = np.swapaxes(R, 1, 2)[:, None]  # (64, 1, 3, 3)
@@ -160,10 +170,10 @@ def nonsingularity(
     true minimum, accurate to about 1e-4. ``mu0`` is ``None`` when ``xyz_bounds`` is ``None``.
     The polytope is singular iff ``v0 == 0`` (then ``mu0 == 0`` as well, ``mu0 <= v0``).
     """
-    rpy = _hashable(_parse_bounds(rpy_bounds, "rpy_bounds", half_width=np.pi / 2))
+    rpy = _hashable(_angle_bounds(rpy_bounds))
     if xyz_bounds is None:
         return _v0(rpy), None
-    xyz = _hashable(_parse_bounds(xyz_bounds, "xyz_bounds", half_width=np.inf))
+    xyz = _hashable(_translation_bounds(xyz_bounds))
     return _v0(rpy), _mu0(rpy, xyz)
 
 
@@ -195,37 +205,30 @@ def certify_nonsingularity(rpy_bounds: Bounds, xyz_bounds: Bounds | None = None)
     direction with a zero or near-zero distance exists). Cached; ``v0`` about a second,
     ``mu0`` a few seconds per bound set (about 0.5 s per cell).
     """
-    rpy = _hashable(_parse_bounds(rpy_bounds, "rpy_bounds", half_width=np.pi / 2))
+    rpy = _hashable(_angle_bounds(rpy_bounds))
     v0 = _certified_v0(rpy)
     if xyz_bounds is None:
         return Certificate(*v0, None, None)
-    xyz = _hashable(_parse_bounds(xyz_bounds, "xyz_bounds", half_width=np.inf))
+    xyz = _hashable(_translation_bounds(xyz_bounds))
     return Certificate(*v0, *_certified_mu0(rpy, xyz))
 
 
 # -- helpers --------------------------------------------------------------------------------
 
 
-def _parse_bounds(bounds: Bounds, name: str, half_width: float) -> np.ndarray:
-    """``(3, 2)`` array of ``[lo, hi]`` rows from a pair or a ``(3, 2)`` array; validated."""
-    try:
-        b = np.asarray(bounds, dtype=float)
-    except (TypeError, ValueError) as err:
-        raise ValueError(f"{name} must be a pair (lo, hi) or a (3, 2) array: {err}") from None
-    if b.shape == (2,):
-        b = np.tile(b, (3, 1))
-    if b.shape != (3, 2):
-        raise ValueError(f"{name} must be a pair (lo, hi) or a (3, 2) array, got shape {b.shape}")
-    if not np.all(np.isfinite(b)):
-        raise ValueError(f"{name} contains NaN or inf: {b.tolist()}")
-    if np.any(b[:, 0] > b[:, 1]):
-        raise ValueError(f"{name} has lo > hi: {b.tolist()}")
-    if np.any(np.abs(b) >= half_width):
-        raise ValueError(
-            f"{name} must lie strictly inside (-pi/2, pi/2) rad, where the cosine/sine box of "
-            f"paper 000 Eqs. (20)-(22) is valid; got {b.tolist()}"
-        )
-    return b
+def _angle_bounds(bounds: Bounds) -> np.ndarray:
+    """``rpy_bounds`` as ``(3, 2)`` rows ``[lo, hi]`` (rad), validated (:func:`q_box`)."""
+    return validate.bounds(
+        "rpy_bounds", bounds, np.pi / 2, "rad",
+        ", where the cosine/sine box of paper 000 Eqs. (20)-(22) is valid",
+    )  # fmt: skip
+
+
+def _translation_bounds(bounds: Bounds) -> np.ndarray:
+    """``xyz_bounds`` as ``(3, 2)`` rows ``[lo, hi]`` (m), validated (:data:`MAX_TRANSLATION`)."""
+    return validate.bounds(
+        "xyz_bounds", bounds, MAX_TRANSLATION, "m", ": a hand-eye offset is within the arm's reach"
+    )
 
 
 def _hashable(b: np.ndarray) -> tuple[tuple[float, float], ...]:
@@ -293,7 +296,7 @@ def _rotation_vertices(rpy_bounds: Bounds) -> np.ndarray:
 
 
 def _translation_vertices(xyz_bounds: Bounds) -> np.ndarray:
-    b = _parse_bounds(xyz_bounds, "xyz_bounds", half_width=np.inf)
+    b = _translation_bounds(xyz_bounds)
     return np.array(list(itertools.product(*b)))
 
 

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["boolean", "choice", "integer", "real", "vector"]
+__all__ = ["boolean", "bounds", "choice", "integer", "real", "vector"]
 
 
 def real(
@@ -102,6 +102,44 @@ def vector(
         rule = _range(low, high, low_open, high_open)
         raise ValueError(f"{name} must hold finite numbers{rule}, got {value!r}")
     return array
+
+
+def bounds(name: str, value: Any, limit: float, unit: str, why: str = "") -> np.ndarray:
+    """Interval bounds as a ``(3, 2)`` array of ``[lo, hi]`` rows, one per axis.
+
+    ``value`` is a pair ``(lo, hi)`` (the same for all three axes) or a ``(3, 2)`` array of
+    real numbers with ``lo <= hi`` and every bound strictly inside ``(-limit, limit)``
+    (``unit`` and ``why``, the reason for the limit, go into the message). Strings and
+    booleans are a ``TypeError``.
+    """
+    if isinstance(value, str | bytes):
+        raise TypeError(
+            f"{name} must be a pair (lo, hi) or a (3, 2) array of real numbers, got {value!r}"
+        )
+    try:
+        raw = np.asarray(value)
+    except ValueError:  # a ragged nesting of sequences
+        raise ValueError(
+            f"{name} must be a pair (lo, hi) or a (3, 2) array, got {value!r}"
+        ) from None
+    if raw.dtype.kind not in "iuf" and not (raw.dtype == object and _all_numbers(raw)):
+        raise TypeError(
+            f"{name} must be a pair (lo, hi) or a (3, 2) array of real numbers, got {value!r}"
+        )
+    b = raw.astype(float)
+    if b.shape == (2,):
+        b = np.tile(b, (3, 1))
+    if b.shape != (3, 2):
+        raise ValueError(f"{name} must be a pair (lo, hi) or a (3, 2) array, got shape {raw.shape}")
+    if not np.all(np.isfinite(b)):
+        raise ValueError(f"{name} contains NaN or inf: {b.tolist()}")
+    if np.any(b[:, 0] > b[:, 1]):
+        raise ValueError(f"{name} has lo > hi: {b.tolist()}")
+    if np.any(np.abs(b) >= limit):
+        raise ValueError(
+            f"{name} must lie strictly inside (-{limit:g}, {limit:g}) {unit}{why}; got {b.tolist()}"
+        )
+    return b
 
 
 def _all_numbers(raw: np.ndarray) -> bool:

@@ -5,7 +5,13 @@ import numpy as np
 import pytest
 from pbvs_harness import DEG, RPY, XYZ
 
-from controllers import PBVSMFPT, certify_nonsingularity, min_norm_point, pbvs_polytope
+from controllers import (
+    PBVSMFPT,
+    certify_nonsingularity,
+    min_norm_point,
+    nonsingularity,
+    pbvs_polytope,
+)
 from controllers.pbvs_polytope import (
     _box_constraints,
     _cell_bound,
@@ -162,3 +168,43 @@ def test_the_branch_and_bound_mu0_holds_on_dense_random_directions():
     c = certify_nonsingularity(RPY["RPY-c"], XYZ["XYZ-b"])
     M = pbvs_polytope(RPY["RPY-c"], XYZ["XYZ-b"])
     assert _distances(M, _unit(rng, 6, 2000)).min() >= c.mu0_lower
+
+
+GOOD_RPY = (0.017, 0.785)
+GOOD_XYZ = (0.0, 0.1)
+
+
+@pytest.mark.parametrize(
+    ("rpy", "xyz", "error", "name"),
+    [
+        # translation bounds far beyond an arm's reach: numpy's LinAlgError before issue 22
+        (GOOD_RPY, (0.0, 1e300), ValueError, "xyz_bounds"),
+        (GOOD_RPY, (-2.0, 0.1), ValueError, "xyz_bounds"),  # the limit itself is outside
+        # booleans are not bounds (np.asarray(..., float) made them 0.0 and 1.0)
+        ((False, True), GOOD_XYZ, TypeError, "rpy_bounds"),
+        (GOOD_RPY, (False, True), TypeError, "xyz_bounds"),
+        (np.array([[False, True]] * 3), GOOD_XYZ, TypeError, "rpy_bounds"),
+        ("ab", GOOD_XYZ, TypeError, "rpy_bounds"),
+        (GOOD_RPY, ("0", "1"), TypeError, "xyz_bounds"),
+        (GOOD_RPY, [[0.0, 0.1], [0.0]], ValueError, "xyz_bounds"),  # ragged
+    ],
+)
+def test_every_public_function_validates_its_bounds_alike(rpy, xyz, error, name):
+    """One validator (controllers.validate.bounds) for the math functions and PBVSMFPT."""
+    calls = [
+        lambda: certify_nonsingularity(rpy, xyz),
+        lambda: pbvs_polytope(rpy, xyz),
+        lambda: pbvs_factors(rpy, xyz),
+        lambda: nonsingularity(rpy, xyz),
+        lambda: PBVSMFPT(rpy, xyz),
+    ]
+    if name == "rpy_bounds":
+        calls += [lambda: certify_nonsingularity(rpy), lambda: nonsingularity(rpy)]
+    for call in calls:
+        with pytest.raises(error, match=name):
+            call()
+
+
+def test_translation_bounds_just_inside_the_limit_are_accepted():
+    vertices = pbvs_polytope(GOOD_RPY, (-1.999, 1.999))
+    assert vertices.shape == (512, 6, 6) and np.all(np.isfinite(vertices))

@@ -329,7 +329,6 @@ def test_mu0_is_an_upper_bound_of_sampled_distances():
         ((0.1, 0.2, 0.3), (0.0, 0.1), "shape"),
         (np.zeros((2, 3)), (0.0, 0.1), "shape"),
         ((0.1, 0.5), np.zeros((3, 3)), "shape"),
-        ("ab", (0.0, 0.1), "rpy_bounds"),
     ],
 )
 def test_bad_bounds_raise(rpy, xyz, message):
