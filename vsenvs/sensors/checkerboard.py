@@ -234,10 +234,15 @@ def estimate_pose(
     """Board pose ``T_c_o`` (4x4, m) in the OpenCV camera frame from its corner pixels.
 
     ``cv2.solvePnPGeneric`` with ``SOLVEPNP_SQPNP`` (the global minimum of the squared
-    object-space error), no lens distortion: on noisy keypoints it lands within 0.1 mm and
-    0.03 deg of the minimum of the reprojection error (IPPE refined by ``solvePnPRefineLM``,
-    the estimator before it; median 0.01 mm apart, against 0.2 mm from the true pose; see
-    ``tests/test_checkerboard.py``) in 0.4x its time. Returns None when ``pixels`` is None,
+    object-space error), no lens distortion, in 0.4x the time of IPPE refined by
+    ``solvePnPRefineLM`` (the estimator before it). On keypoints with the default 0.3 px noise
+    it is 0.012 mm / 0.007 deg from the minimum of the reprojection error (median; p95 0.047
+    mm / 0.016 deg, max 0.16 mm / 0.049 deg), which is itself 0.21 mm / 0.13 deg (median)
+    from the true pose. Measured on 2000 random poses of the default board (0.4-0.7 m, XYZ
+    angles uniform in +-0.4 rad, 1280x1024, fovy 45 deg), the minimum found by
+    ``scipy.optimize.least_squares`` (Levenberg-Marquardt from the truth); the PBVS env's
+    40 mm board at fovy 60 deg gives median 0.017 mm / 0.008 deg, p95 0.058 mm / 0.019 deg
+    (see also ``tests/test_checkerboard.py``). Returns None when ``pixels`` is None,
     PnP fails (no solution, or corners without spread), the board lands behind the camera,
     or the reprojection RMS (per corner) exceeds ``max_rms_px`` (px).
     """
