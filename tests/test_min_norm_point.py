@@ -171,3 +171,94 @@ def test_an_entering_point_with_a_weight_below_the_tolerance_is_not_a_crash():
     assert max(certificate(P, w, xi)) <= 1e-12
     w_qp, _ = min_norm_point_qp(P, "piqp")
     assert w @ w <= w_qp @ w_qp + 1e-12
+
+
+def _near_and_far(rng: np.random.Generator, s: float) -> tuple[np.ndarray, np.ndarray]:
+    """A random cloud ``C`` (``|w_C| >= 0.5``) scaled by ``s <= 1`` beside far points (size
+    about 10) all beyond the hyperplane ``{p : p . u = |w_C|}``, ``u = w_C / |w_C|``: the
+    min-norm point of the union is ``s w_C``."""
+    d = int(rng.choice([2, 3, 6]))
+    w_C = np.zeros(d)
+    while np.linalg.norm(w_C) < 0.5:  # the origin is not in (or next to) conv C
+        C = rng.normal(size=(int(rng.choice([2, 3, 7, 30])), d)) + 3.0 * rng.normal(size=d)
+        w_C = min_norm_point(C)
+    u = w_C / np.linalg.norm(w_C)
+    far = 10.0 * u + 5.0 * rng.normal(size=(20, d))
+    far += np.maximum(0.0, 1.0 + np.linalg.norm(w_C) - far @ u)[:, None] * u  # > s |w_C|
+    return np.vstack([s * C, far]), s * w_C
+
+
+@pytest.mark.parametrize("exponent", [0, -4, -8, -12, -16, -50, -100, -150])
+def test_points_near_the_origin_are_resolved_beside_far_ones(exponent):
+    """Issue 22: the optimality and affine-independence tests were relative to the largest
+    point, so [[1, 0], [s, s], [s, -s]] gave (s, s) (relative error 1) for s <= 1e-8 and
+    [[1e300, 0], [1e-300, 1e-300]] returned w = 0 with weights [0, 1]. Now the answer is
+    accurate relative to its own size wherever the squared norms are normal floats, and w is
+    always the weights' combination of the points."""
+    rng = np.random.default_rng(40 - exponent)
+    s = 10.0**exponent
+    for _ in range(20):
+        P, expected = _near_and_far(rng, s)
+        w, xi = min_norm_point(P, return_weights=True)
+        assert np.linalg.norm(w - expected) <= 1e-9 * np.linalg.norm(expected)
+        assert np.abs(w - xi @ P).max() <= 1e-14 * np.abs(expected).max()
+        assert xi.min() >= 0.0 and abs(xi.sum() - 1.0) <= 1e-14
+    for t in (1e-8, 1e-100, 1e-150):
+        w = min_norm_point([[1.0, 0.0], [t, t], [t, -t]])
+        assert np.allclose(w, [t, 0.0], rtol=1e-12, atol=0.0)
+
+
+@pytest.mark.parametrize(
+    "points",
+    [
+        [[1e300, 0.0], [1e-300, 1e-300]],  # issue 22: w = 0 while the weights said [0, 1]
+        [[1.0, 0.0], [1e-160, 0.0], [2.0, 1.0]],
+    ],
+)
+def test_points_beyond_the_dynamic_range_are_refused(points):
+    with pytest.raises(ValueError, match="points: point 1 .* dynamic range"):
+        min_norm_point(points)
+    # an exact zero is not a tiny point: the answer is the origin
+    P = np.array(points)
+    P[1] = 0.0
+    assert np.array_equal(min_norm_point(P), [0.0, 0.0])
+
+
+@pytest.mark.parametrize(
+    "points",
+    [
+        [[1.0 + 1.0j, 0.0], [2.0, 1.0]],  # numpy dropped the imaginary part with a warning
+        np.array([[1.0, 0.0], [2.0, 1.0]], dtype=complex),
+        [[True, False], [False, True]],
+        [["1", "0"]],
+        "points",
+    ],
+)
+def test_non_real_points_raise_type_error(points):
+    with pytest.raises(TypeError, match="points"):
+        min_norm_point(points)
+
+
+@pytest.mark.parametrize(
+    ("start", "error"),
+    [
+        ("a", TypeError),  # failed inside numpy without naming start
+        ([0.5], TypeError),  # was truncated to index 0
+        ([1.0, 2.0], TypeError),
+        ([True], TypeError),
+        ([[0, 1]], ValueError),
+        ([-1], ValueError),
+        ([0, 3], ValueError),
+        ([[0], [1, 2]], ValueError),  # ragged
+    ],
+)
+def test_bad_start_raises_naming_start(start, error):
+    with pytest.raises(error, match="start"):
+        min_norm_point(np.eye(3), start=start)
+
+
+def test_good_starts_are_accepted():
+    P = np.eye(3)
+    w = min_norm_point(P)
+    for start in ([], (), [2, 0, 2], np.array([1, 2], dtype=np.uint8), range(3)):
+        assert np.allclose(min_norm_point(P, start=start), w, atol=1e-15)
