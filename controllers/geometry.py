@@ -49,7 +49,8 @@ def exp_so3(phi: np.ndarray) -> np.ndarray:
     """Rotation matrix of the rotation vector ``phi`` (rad), or ``(N, 3, 3)`` of ``(N, 3)``.
 
     One vector: Rodrigues' formula ``I + sin(t)/t K + (1 - cos t)/t^2 K^2`` (``K = [phi]x``,
-    ``t = |phi|``; Taylor terms below ``t = 1e-4``), in floats: the environments' hot path.
+    ``t = |phi|``; Taylor terms below ``t = 1e-4``, ``1 - cos t = 2 sin^2(t/2)`` above, free of
+    cancellation), in floats: the environments' hot path.
     """
     phi = np.asarray(phi, dtype=float)
     if phi.shape != (3,):
@@ -60,7 +61,7 @@ def exp_so3(phi: np.ndarray) -> np.ndarray:
         a, b = 1.0 - t2 / 6.0, 0.5 - t2 / 24.0
     else:
         t = math.sqrt(t2)
-        a, b = math.sin(t) / t, (1.0 - math.cos(t)) / t2
+        a, b = math.sin(t) / t, 2.0 * math.sin(0.5 * t) ** 2 / t2
     return np.array(
         [
             [1.0 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y],
@@ -137,14 +138,33 @@ def twist_hat(nu: np.ndarray) -> np.ndarray:
 
 
 def _left_jacobian(phi: np.ndarray) -> np.ndarray:
-    """Left Jacobian ``J_l(phi)`` of SO(3), the ``V`` matrix of the SE(3) exponential."""
+    """Left Jacobian ``J_l(phi) = I + (1 - cos t)/t^2 K + (t - sin t)/t^3 K^2`` of SO(3)
+    (``K = [phi]x``, ``t = |phi|``), the ``V`` matrix of the SE(3) exponential.
+
+    Both coefficients are evaluated without cancellation: ``(1 - cos t)/t^2 = (sin(t/2) /
+    (t/2))^2 / 2`` at every angle, ``(t - sin t)/t^3`` by its Taylor series (six terms,
+    truncation below 1e-19 relative) under :data:`_SERIES_BELOW`, where the direct quotient
+    loses ``log10(6 / t^2)`` digits. ``V`` is then within 1e-15 (relative, Frobenius) of the
+    exact matrix of the float64 ``phi`` (``tests/test_geometry.py``, against 50-digit mpmath).
+    """
     theta = float(np.linalg.norm(phi))
     K = hat(phi)
-    if theta < 1e-6:
-        return np.eye(3) + 0.5 * K + K @ K / 6.0
-    a = (1.0 - np.cos(theta)) / theta**2
-    b = (theta - np.sin(theta)) / theta**3
+    half = 0.5 * theta
+    a = 0.5 if half == 0.0 else 0.5 * (math.sin(half) / half) ** 2
+    if theta < _SERIES_BELOW:
+        t2 = theta * theta
+        b = 1 / 6 + t2 * (
+            -1 / 120 + t2 * (1 / 5040 + t2 * (-1 / 362880 + t2 * (1 / 39916800 - t2 / 6227020800)))
+        )
+    else:
+        b = (theta - math.sin(theta)) / theta**3
     return np.eye(3) + a * K + b * K @ K
+
+
+_SERIES_BELOW = 0.2
+"""Angle (rad) under which :func:`_left_jacobian` sums the series of ``(t - sin t)/t^3``: its
+first omitted term, ``t^12 / 15!``, is below 1e-19 of the sum there (the direct quotient
+would lose two digits at 0.2 rad, all of them below 1e-8 rad)."""
 
 
 def exp_se3(nu: np.ndarray) -> np.ndarray:

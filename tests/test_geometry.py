@@ -9,6 +9,7 @@ from scipy.linalg import expm
 from scipy.spatial.transform import Rotation
 
 from controllers.geometry import (
+    _left_jacobian,
     adjoint,
     euler_xyz,
     exp_se3,
@@ -112,3 +113,33 @@ def test_euler_xyz_is_intrinsic_x_then_y_then_z():
 def test_euler_and_rotation_vector_agree_to_first_order():
     phi = np.array([1e-6, -2e-6, 3e-6])
     assert np.allclose(euler_xyz(exp_so3(phi)), phi, atol=1e-11)
+
+
+def _exact_left_jacobian(phi: np.ndarray) -> np.ndarray:
+    """``V(phi) = I + (1 - cos t)/t^2 K + (t - sin t)/t^3 K^2`` of the float64 ``phi``, in
+    50-digit arithmetic (mpmath), rounded to float64 at the end."""
+    mpmath = pytest.importorskip("mpmath")
+    with mpmath.workdps(50):
+        p = [mpmath.mpf(float(x)) for x in phi]
+        K = mpmath.matrix([[0, -p[2], p[1]], [p[2], 0, -p[0]], [-p[1], p[0], 0]])
+        t = mpmath.sqrt(p[0] ** 2 + p[1] ** 2 + p[2] ** 2)
+        a = (1 - mpmath.cos(t)) / t**2
+        b = (t - mpmath.sin(t)) / t**3
+        V = mpmath.eye(3) + a * K + b * K * K
+        return np.array([[float(V[i, j]) for j in range(3)] for i in range(3)])
+
+
+def test_the_se3_exponential_is_accurate_at_every_angle():
+    """Issue 22: ``(1 - cos t)/t^2`` cancelled, so V lost five digits (1e-11 relative) for
+    angles in [1e-6, 1e-5); now V, exp_se3's translation and log_se3 are within 1e-15
+    relative of 50-digit references for angles log-spaced from 1e-12 to pi."""
+    rng = np.random.default_rng(22)
+    for angle in np.concatenate([np.geomspace(1e-12, np.pi, 120), [0.2, np.nextafter(0.2, 0)]]):
+        axis = rng.normal(size=3)
+        phi = angle * axis / np.linalg.norm(axis)
+        v = rng.normal(size=3)
+        V = _exact_left_jacobian(phi)
+        assert np.linalg.norm(_left_jacobian(phi) - V) <= 1e-15 * np.linalg.norm(V), angle
+        T = exp_se3(np.concatenate([v, phi]))
+        assert np.linalg.norm(T[:3, 3] - V @ v) <= 1e-15 * np.linalg.norm(V @ v), angle
+        assert np.linalg.norm(log_se3(pose(T[:3, :3], V @ v))[:3] - v) <= 1e-14 * np.linalg.norm(v)
