@@ -18,7 +18,7 @@ import numpy as np
 
 from controllers.geometry import exp_so3, hat, norm, principal_axes
 from controllers.policy import Policy, env_attribute
-from controllers.validate import boolean, choice, integer, real
+from controllers.validate import boolean, choice, full_rank, integer, real
 
 __all__ = [
     "EquilibriumAxes",
@@ -332,9 +332,23 @@ class _IBVSPolicy(Policy):
         """``lambda_k`` (1/s) for this sample; ``e_M`` (m), limits (m/s, rad/s)."""
 
     def command(self, observation: dict[str, np.ndarray], memory: Any) -> tuple[np.ndarray, Any]:
-        """Camera body twist ``(v, w)`` (m/s, rad/s) for one observation (Eq. (25))."""
+        """Camera body twist ``(v, w)`` (m/s, rad/s) for one observation (Eq. (25)).
+
+        Raises:
+            ValueError: the ``features`` coincide or are collinear: ``L(s)`` (Eq. (6)) then
+                has rank < 6 and ``-lambda L^+ e`` is not the law of Prop. 2. Points at or
+                behind the camera (``z <= 0``) are accepted: ``L(s)`` of 3-D points is defined
+                everywhere, and the kinematic campaign (``check_visibility=False``) lets
+                points pass behind the camera.
+        """
         v_max, w_max = (float(x) for x in np.asarray(observation["velocity_limits"]))
         proj = project_error(observation["features"], observation["target"], self.alpha_floor)
+        full_rank(
+            "features",
+            interaction_matrix(observation["features"]),
+            "the feature points coincide or lie on one line (paper 002 needs 3 non-collinear), "
+            "or are too far (beyond about 1e14 m) for float64 to tell rotation from translation",
+        )
         e_M = norm(proj.e_I + proj.e_N) / np.sqrt(self.n_points)
         return -self.gain(proj, e_M, v_max, w_max) * proj.nu1, memory
 

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from controllers.policy import Policy, env_attribute
-from controllers.validate import choice, integer, real, vector
+from controllers.validate import choice, full_rank, integer, real, vector
 
 __all__ = ["DEPTH_CHOICES", "IBVS2DClassic", "point_interaction_matrix"]
 
@@ -141,8 +141,24 @@ class IBVS2DClassic(Policy):
         return 0.5 * (point_interaction_matrix(features, depths) + L_star)
 
     def command(self, observation: dict[str, np.ndarray], memory: Any) -> tuple[np.ndarray, Any]:
-        """Camera body twist ``nu = -lambda L^+ (s - s*)`` (m/s, rad/s) for one observation."""
+        """Camera body twist ``nu = -lambda L^+ (s - s*)`` (m/s, rad/s) for one observation.
+
+        Raises:
+            ValueError: ``depths <= 0`` (a point at or behind the camera), or image points
+                (``features``, or ``target`` for ``"desired"``) that give the inverted ``L``
+                rank < 6: coinciding points, or one of the singular configurations of three
+                points. ``L^+`` would then silently drop the directions ``L`` cannot see.
+        """
         s = np.asarray(observation["features"], dtype=float)
         s_star = np.asarray(observation["target"], dtype=float)
         L = self.interaction_matrix(s, s_star, np.asarray(observation["depths"], dtype=float))
+        full_rank(
+            _RANK_NAMES[self.depth],
+            L,
+            "the image points coincide or are in a singular configuration",
+        )
         return -self.gain * (np.linalg.pinv(L) @ (s - s_star)), memory
+
+
+_RANK_NAMES = {"current": "features", "desired": "target", "mean": "features and target"}
+"""The observation entries the inverted ``L`` is built from, for each ``depth``."""

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["boolean", "bounds", "choice", "integer", "real", "vector"]
+__all__ = ["boolean", "bounds", "choice", "full_rank", "integer", "real", "vector"]
 
 
 def real(
@@ -140,6 +140,18 @@ def bounds(name: str, value: Any, limit: float, unit: str, why: str = "") -> np.
             f"{name} must lie strictly inside (-{limit:g}, {limit:g}) {unit}{why}; got {b.tolist()}"
         )
     return b
+
+
+def full_rank(name: str, matrix: np.ndarray, why: str) -> np.ndarray:
+    """``matrix`` (``(m, k)``, ``m >= k``) if its ``k`` columns are independent, else a
+    ``ValueError`` naming the input ``name`` it was built from, with ``why`` (what makes the
+    rank drop). The rank is numpy's (singular values above ``max(m, k) eps`` times the
+    largest), so a matrix singular up to rounding is refused too."""
+    rank = int(np.linalg.matrix_rank(matrix))
+    if rank < matrix.shape[1]:
+        k = matrix.shape[1]
+        raise ValueError(f"{name}: the interaction matrix has rank {rank} < {k}: {why}")
+    return matrix
 
 
 def _all_numbers(raw: np.ndarray) -> bool:

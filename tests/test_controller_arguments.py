@@ -230,7 +230,8 @@ def test_alpha_floor_refuses_nan_and_negatives(floor):
 @pytest.mark.parametrize("cls", [IBVSClassic, IBVSLyapunovGain])
 def test_missing_dict_key_is_a_value_error_naming_it(cls):
     policy = cls(4, SCALE6, 0.05)
-    observation = {"features": np.ones(12), "target": np.zeros(12)}
+    square = np.array([[0.0, 0.0, 0.5], [0.1, 0.0, 0.5], [0.0, 0.1, 0.5], [0.1, 0.1, 0.6]])
+    observation = {"features": square.ravel(), "target": square.ravel() + 0.01}
     with pytest.raises(ValueError, match="velocity_limits"):
         policy.predict(observation)
     with pytest.raises(ValueError, match="velocity_limits"):  # batched too
@@ -277,8 +278,9 @@ def test_policy_base_keeps_scalar_and_vector_scales():
 def test_ibvs_features_too_large_for_float64_are_named(cls):
     """|e| of features ~1e200 overflows: the landing function used to complain about ``e_M``,
     Eq. (75) about ``alpha = 0``, or the action was NaN."""
+    points = np.array([[1.0, 0.0, 0.5], [0.0, 1.0, 0.5], [-1.0, 0.0, 0.3], [0.2, -1.0, 0.8]])
     observation = {
-        "features": np.linspace(-1.0, 1.0, 12) * 1e200,
+        "features": points.ravel() * 1e200,  # not collinear: L(s) has rank 6
         "target": np.zeros(12),
         "velocity_limits": np.array([0.1, 0.75]),
     }

@@ -11,6 +11,7 @@ from controllers.geometry import exp_se3, exp_so3, inverse, pose
 T = 0.05  # s, control period of the kinematic loop
 SCALE = np.array([0.25, 0.25, 0.25, 0.5, 0.5, 0.5])  # m/s, rad/s per unit action
 DEPTHS = ("current", "desired", "mean")
+GOAL = np.array([-0.1, -0.1, 0.1, -0.1, 0.1, 0.1, -0.1, 0.12])  # four image points, rank L = 6
 
 
 def project(T_cw: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -263,3 +264,27 @@ def test_observations_float64_cannot_compute_are_named(features, depths):
     """Huge features gave numpy's "SVD did not converge" (LinAlgError) or NaN actions."""
     with pytest.raises(ValueError, match=r"observation \(features, target, depths\) is too large"):
         IBVS2DClassic(4).predict({"features": features, "target": np.zeros(8), "depths": depths})
+
+
+@pytest.mark.parametrize(
+    ("depth", "features", "target", "name"),
+    [
+        ("current", np.tile([0.1, -0.05], 4), GOAL, "features"),  # all identical: rank 2
+        ("mean", np.tile([0.1, -0.05], 4), np.tile([0.1, -0.05], 4), "features and target"),
+        ("desired", GOAL, np.tile([0.1, -0.05], 4), "target"),
+    ],
+)
+def test_image_points_with_a_rank_deficient_interaction_matrix_are_refused(
+    depth, features, target, name
+):
+    """Issue 22: identical image points gave a finite twist from pinv of a rank-2 L."""
+    policy = IBVS2DClassic(4, depth=depth, target_depths=np.ones(4))
+    with pytest.raises(ValueError, match=f"^{name}: the interaction matrix has rank 2 < 6"):
+        policy.predict(obs(features, target, np.ones(4)))
+
+
+def test_the_refusal_is_about_the_inverted_matrix_only():
+    """With ``"desired"`` the law inverts L(s*, Z*): identical current points are fine."""
+    policy = IBVS2DClassic(4, depth="desired", target_depths=np.ones(4))
+    action, _ = policy.predict(obs(np.tile([0.1, -0.05], 4), GOAL, np.ones(4)))
+    assert np.all(np.isfinite(action)) and np.abs(action).max() > 0

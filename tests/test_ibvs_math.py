@@ -345,3 +345,33 @@ def test_campaign_reproduces_spec_times_set_b_ra():
     r = equilibrium_axes(SET_B).ra
     assert _time_to_tolerance(SET_B, r, 180) == pytest.approx(22.00, abs=0.051)
     assert _time_to_tolerance(SET_B, r, 120) == pytest.approx(6.50, abs=0.051)
+
+
+@pytest.mark.parametrize(
+    "features",
+    [
+        np.tile([0.02, -0.01, 0.4], 6),  # all identical: L(s) has rank 3
+        (np.linspace(0.0, 1.0, 6)[:, None] * [0.1, 0.05, 0.02] + [0.0, 0.0, 0.4]).ravel(),  # a line
+    ],
+)
+def test_policies_refuse_features_with_a_rank_deficient_interaction_matrix(features):
+    """Issue 22: identical (or collinear) points gave a finite twist from the min-norm L^+ e,
+    which is not the law of Prop. 2 (it needs rank L(s) = 6)."""
+    single = obs(features.reshape(-1, 3), SET_B)
+    batched = {k: np.stack([v, v]) for k, v in single.items()}
+    for law in (IBVSLyapunovGain(6, SCALE, T), IBVSClassic(6, SCALE, T)):
+        for observation in (single, batched):
+            with pytest.raises(ValueError, match="features: the interaction matrix has rank"):
+                law.predict(observation)
+
+
+def test_points_at_or_behind_the_camera_are_valid_3d_features():
+    """L(s) of 3-D points (Eq. (6)) is defined and of rank 6 for any three non-collinear
+    points, z <= 0 included (the kinematic campaign lets points pass behind the camera): the
+    law gives its twist there, it is not refused."""
+    s = SET_B - [0.0, 0.0, 0.4]  # z in [-0.075, 0.075], some points behind the camera
+    assert np.any(s[:, 2] <= 0) and np.linalg.matrix_rank(interaction_matrix(s)) == 6
+    nu, _ = IBVSClassic(6, SCALE, T, gain=1.0).command(obs(s, SET_B), None)
+    np.testing.assert_allclose(nu, -project_error(s, SET_B).nu1, rtol=1e-12)
+    nu, _ = IBVSLyapunovGain(6, SCALE, T).command(obs(s, SET_B), None)
+    assert np.all(np.isfinite(nu)) and np.linalg.norm(nu) > 0
