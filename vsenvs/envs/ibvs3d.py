@@ -57,6 +57,10 @@ FEATURE_BOUND = 10.0  # m: bound of the feature observation (the scene is about 
 #: Upper bound of ``max_linear_speed`` (m/s) and ``max_angular_speed`` (rad/s): far above the
 #: iiwa's Cartesian reach at ``q_dot_M`` and above any useful ideal-device speed for a 1 m scene.
 MAX_SPEED = 10.0
+#: Lower bound of ``joint_speed_limit`` (rad/s, 0.06 deg/s): slower than any servo joint moves;
+#: far below it a period's joint budget sinks to the servo's 1e-11 rad Newton resolution and
+#: its path search divides by a zero step.
+MIN_JOINT_SPEED = 1e-3
 
 
 class IBVS3DEnv(ServoEnv):
@@ -124,7 +128,7 @@ class IBVS3DEnv(ServoEnv):
     | ``depth_noise`` | ``0.01`` | relative depth noise of ``"points"`` |
     | ``max_linear_speed`` | ``0.1`` | v^M of the ideal device, v0 (m/s), in (0, 10] |
     | ``max_angular_speed`` | ``0.75`` | w^M of the ideal device, w0 (rad/s), in (0, 10] |
-    | ``joint_speed_limit`` | ``1.0`` | ``q_dot_M`` (rad/s), the FRI set-up of 002 §V-A |
+    | ``joint_speed_limit`` | ``1.0`` | ``q_dot_M`` (rad/s), >= 1e-3, the FRI set-up of 002 §V-A |
     | ``velocity_limit_rule`` | ``"nominal"`` | iiwa limits (below): nominal, joint, svd, paper |
     | ``min_visible_points`` | ``None`` | fewer points in view end the episode; None: n |
     | ``success_tolerance`` | ``0.002`` | e_M tolerance (m) |
@@ -219,7 +223,7 @@ class IBVS3DEnv(ServoEnv):
             if min_visible_points is None
             else validate.integer("min_visible_points", min_visible_points, 3, n)
         )
-        qdot_max = validate.real("joint_speed_limit", joint_speed_limit, 0.0, low_open=True)
+        qdot_max = validate.real("joint_speed_limit", joint_speed_limit, MIN_JOINT_SPEED)
         self.success_tolerance = validate.real(
             "success_tolerance", success_tolerance, 0.0, low_open=True
         )
