@@ -11,6 +11,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import vsenvs
 from controllers import IBVS2DClassic
+from controllers.geometry import exp_so3, pose
 from vsenvs.envs.ibvs2d_arm import IBVS2DArmEnv
 from vsenvs.envs.pbvs_arm import PBVSArmEnv
 from vsenvs.sensors.camera import transform_points
@@ -115,23 +116,37 @@ def test_bad_kwargs_raise_naming_them(kwargs, error):
         gym.make(ENV_ID, **kwargs)
 
 
-def test_corners_behind_the_camera_give_a_bounded_reward_and_finite_info():
-    """control_period=1.5 with random actions turns the board behind the camera by step 3:
-    the reward and ``error_true`` were NaN; now they are at ``pixel_error_bound``."""
-    env = gym.make(ENV_ID, control_period=1.5, disable_env_checker=True)
-    bound = env.unwrapped.pixel_error_bound
-    observation, _ = env.reset(seed=0)
-    rng = np.random.default_rng(0)
-    rewards = []
-    for _ in range(4):
-        action = rng.uniform(-1.0, 1.0, 6).astype(np.float32)
-        observation, reward, terminated, _, info = env.step(action)
-        rewards.append(reward)
-        assert env.observation_space.contains(observation)
-        assert np.all(np.isfinite(info["error_true"])) and np.all(abs(info["error_true"]) <= bound)
-    corners = transform_points(
-        env.unwrapped.true_object_pose(), env.unwrapped.board.object_points()
-    )
-    assert np.any(corners[:, 2] <= 0.0)  # the case: some corner is behind the camera
-    assert rewards[-1] == -bound and terminated  # lost for more than max_lost_frames = 3
-    assert np.all(np.isfinite(rewards)) and min(rewards) >= -bound
+#: Board poses in the camera (rotation vector, rad; translation, m), centred on the optical
+#: axis: tilted through the camera plane (half the corners behind), a micron behind it, and
+#: 0.3 m behind it.
+BOARD_BEHIND = {
+    "through": ((1.2, 0.0, 0.0), (-0.16, -0.1, 0.0)),
+    "just behind": ((0.0, 0.0, 0.0), (-0.16, -0.1, -1e-6)),
+    "behind": ((0.0, 0.0, 0.0), (-0.16, -0.1, -0.3)),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BOARD_BEHIND))
+def test_corners_behind_the_camera_give_a_bounded_reward_and_finite_info(case):
+    """A corner at or behind the camera plane has no pixel: the reward and ``error_true``
+    were NaN; now every such corner is at ``pixel_error_bound``, the board is not detected,
+    and the episode ends after ``max_lost_frames`` = 3 lost frames. The board is put there
+    directly (the camera stays still under zero actions)."""
+    env = gym.make(ENV_ID, disable_env_checker=True)
+    base = env.unwrapped
+    bound = base.pixel_error_bound
+    env.reset(seed=0)
+    rotation, translation = BOARD_BEHIND[case]
+    T_c_o = pose(exp_so3(np.array(rotation)), np.array(translation))
+    base.set_target_pose(base.sim.camera_pose("camera") @ T_c_o)
+    for step in range(1, base.max_lost_frames + 2):
+        observation, reward, terminated, _, info = env.step(np.zeros(6, np.float32))
+        corners = transform_points(base.true_object_pose(), base.board.object_points())
+        behind = corners[:, 2] <= 0.0
+        assert behind.any() and (case != "through" or not behind.all())  # the case
+        error = info["error_true"].reshape(-1, 2)
+        assert np.all(np.isfinite(error)) and np.all(np.abs(error) <= bound)
+        np.testing.assert_array_equal(np.abs(error[behind]), bound)
+        assert reward == -bound == -info["pixel_error"] and not info["is_success"]
+        assert env.observation_space.contains(observation) and not info["target_visible"]
+        assert terminated == (step > base.max_lost_frames), step
