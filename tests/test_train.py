@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import yaml
+from scipy.stats import fisher_exact
 
 import vsenvs
 from benchmarks import train
@@ -18,6 +19,13 @@ from vsenvs import agents
 SHIPPED = sorted(
     (env_id, algo) for env_id in vsenvs.ENV_IDS for algo in agents.shipped_zips(MODELS, env_id)
 )
+#: Episodes of a shipped agent replayed (the record's first seeds): a chaotic trajectory may
+#: end differently on another CPU, so the replay is compared with the record as a success
+#: count (:func:`same_success_rate`), not episode by episode.
+REPLAYS = 8
+#: Level of that comparison: an agent with its recorded success rate fails it with probability
+#: at most 1e-4.
+SAME_RATE_LEVEL = 1e-4
 PPO_SMOKE = ["n_envs:1", "n_steps:128", "batch_size:64"]
 #: Few-hundred-step runs: two small rollouts (PPO); SAC + HER and TQC update after 200 steps
 #: (HER samples goals from finished episodes, 100 steps in training).
@@ -164,8 +172,25 @@ def test_shipped_agent_loads_with_the_pinned_sb3_and_reproduces_its_record(env_i
     assert final["success_rate"] == pytest.approx(np.mean(final["successes"]))
     assert agents.model_path(MODELS, env_id, algo).stat().st_size < 5_000_000
     model = train.load_agent(env_id, algo)
-    replay = train.final_evaluation(model, env_id, final["seeds"][:2])
-    assert replay["successes"] == final["successes"][:2]
+    replay = train.final_evaluation(model, env_id, final["seeds"][:REPLAYS])
+    record_count, replay_count = sum(final["successes"]), sum(replay["successes"])
+    assert same_success_rate(record_count, final["episodes"], replay_count, REPLAYS), (
+        f"{record_count}/{final['episodes']} recorded, {replay_count}/{REPLAYS} replayed"
+    )
+
+
+def same_success_rate(k1: int, n1: int, k2: int, n2: int) -> bool:
+    """Whether ``k1`` of ``n1`` and ``k2`` of ``n2`` successes can be one success rate:
+    Fisher's exact test (two-sided) does not reject at :data:`SAME_RATE_LEVEL`."""
+    table = [[k1, n1 - k1], [k2, n2 - k2]]
+    return bool(fisher_exact(table).pvalue >= SAME_RATE_LEVEL)
+
+
+def test_same_success_rate_passes_one_rate_and_fails_a_broken_agent():
+    assert same_success_rate(50, 50, 8, 8) and same_success_rate(50, 50, 5, 8)
+    assert same_success_rate(45, 50, 5, 8) and same_success_rate(2, 20, 3, 8)
+    assert not same_success_rate(50, 50, 3, 8)  # a 100 % agent that fails most replays
+    assert not same_success_rate(0, 20, 6, 8)  # or a 0 % one that mostly succeeds
 
 
 def test_every_task_ships_a_ppo_and_the_regulation_tasks_a_sac_agent():
