@@ -39,15 +39,19 @@ def first_within(path: np.ndarray, axis: int, tol: float = 0.01) -> int:
 
 # -- the plant ---------------------------------------------------------------------------------
 def test_settled_ball_is_the_trilateration_of_the_commanded_lengths() -> None:
-    env = gym.make(ENV_ID, p_start="random", position_noise=0.0)
+    """Five small random moves from points well inside the region, then one period with the
+    motors still: the ball hangs where the commanded lengths put it. The case (the commanded
+    lengths' point 2 cm inside the region) is checked on those lengths, which are exact."""
     rng = np.random.default_rng(0)
-    for seed in range(4):
-        env.reset(seed=seed)
+    for offset in ([0.0, 0.0, 0.0], [0.05, -0.03, 0.05], [-0.04, 0.04, -0.05]):
+        env = gym.make(ENV_ID, p_start=CENTRE + offset, position_noise=0.0)
+        env.reset(seed=0)
         for _ in range(5):
             env.step(rng.uniform(-0.3, 0.3, 3).astype(np.float32))
         *_, info = env.step(np.zeros(3, dtype=np.float32))  # motors still: the ball settles
-        assert not info["left_region"] and not np.any(info["slack"])
         expected = position(info["cable_lengths"], PAPER_MOTORS)
+        assert region_violation(expected, PAPER_MOTORS, margin=0.02) is None  # the case
+        assert not info["left_region"] and not np.any(info["slack"])
         assert np.linalg.norm(info["position"] - expected) < 1e-3
 
 
