@@ -30,12 +30,14 @@ def test_every_registered_id_is_covered():
 
 
 def _observations(env_id: str, steps: int, **kwargs) -> list:
+    """The observations of ``steps`` small random actions (a few mm or mrad each: far from any
+    limit that would end the episode)."""
     env = gym.make(env_id, **NOISE_OFF[env_id], **kwargs)
     rng = np.random.default_rng(1)
     observation, _ = env.reset(seed=4)
     trace = [observation]
     for _ in range(steps):
-        action = 0.3 * rng.uniform(-1, 1, env.action_space.shape).astype(np.float32)
+        action = 0.1 * rng.uniform(-1, 1, env.action_space.shape).astype(np.float32)
         observation, _, terminated, truncated, _ = env.step(action)
         assert not (terminated or truncated)
         trace.append(observation)
@@ -55,6 +57,7 @@ def test_latency_of_k_periods_shifts_the_observations_by_k_steps(env_id, k):
     period = gym.make(env_id).unwrapped.control_period
     plain = _observations(env_id, 8)
     late = _observations(env_id, 8, latency=k * period)
+    assert not any(_same(plain[t], plain[t + 1]) for t in range(8))  # every step is seen
     for t in range(9):
         assert _same(late[t], plain[max(t - k, 0)]), (env_id, k, t)
 
@@ -74,7 +77,7 @@ def test_dropout_holds_the_last_measurement_and_ends_after_max_lost_frames(env_i
     for seed in range(6):
         observation, info = env.reset(seed=seed)
         run = info["lost_frames"]  # the first frame may be lost too
-        for _ in range(60):
+        for _ in range(300):  # no 3 lost in a row in 300 frames: probability below 1e-12
             previous = observation
             observation, _, terminated, truncated, info = env.step(np.zeros(env.action_space.shape))
             run = 0 if info["target_visible"] else run + 1
@@ -90,20 +93,21 @@ def test_dropout_holds_the_last_measurement_and_ends_after_max_lost_frames(env_i
 def test_dropout_loses_frames_at_its_rate(dropout):
     env = gym.make("vsenvs/CableRobot-v0", dropout=dropout, max_lost_frames=10**6)
     env.reset(seed=0)
-    lost = [not env.step(np.zeros(3, np.float32))[4]["target_visible"] for _ in range(300)]
-    assert abs(np.mean(lost) - dropout) < 0.06
+    n = 1000
+    lost = [not env.step(np.zeros(3, np.float32))[4]["target_visible"] for _ in range(n)]
+    assert abs(np.mean(lost) - dropout) <= 5 * np.sqrt(dropout * (1 - dropout) / n)  # 5 sigma
 
 
 def test_dropout_on_ibvs_loses_the_whole_frame():
-    env = gym.make("vsenvs/IBVS3D-v0", robot="ideal", dropout=0.5, max_lost_frames=100)
+    env = gym.make("vsenvs/IBVS3D-v0", robot="ideal", dropout=0.5, max_lost_frames=10**6)
     env.reset(seed=0)
     seen = []
-    for _ in range(40):
+    for _ in range(200):
         _, _, _, _, info = env.step(np.zeros(6, np.float32))
         seen.append(info["visible"])
     seen = np.array(seen)
     assert np.all(seen.all(axis=1) | ~seen.any(axis=1))  # all points or none
-    assert 0.25 < np.mean(~seen.any(axis=1)) < 0.75
+    assert 0.25 < np.mean(~seen.any(axis=1)) < 0.75  # 7 sigma of 200 frames at 0.5
 
 
 @pytest.mark.parametrize("value", [1.0, -0.1, np.nan])
@@ -185,18 +189,20 @@ def test_cable_motor_at_top_speed_is_saturated():
 
 
 def test_pbvs_servo_slowing_the_joints_is_saturated():
+    """One corner of the action box: at a third of the joint speed limits from the start,
+    far beyond them 0.02 rad from the wrist singularity (joint 5 at 0 aligns joints 4 and 6),
+    where the servo slows the joints and reports it. The arm is put there directly."""
     env = gym.make("vsenvs/PBVSArm-v0", max_lost_frames=10**6)
-    env.reset(seed=0)
-    rng = np.random.default_rng(0)
-    saturated = []
-    for _ in range(100):
-        action = np.sign(rng.uniform(-1, 1, 6)).astype(np.float32)  # corners of the action box
-        _, _, terminated, _, info = env.step(action)
-        assert info["saturated"] == (info["joint_speed_scale"] < 1)
-        saturated.append(info["saturated"])
-        if terminated:
-            break
-    assert any(saturated) and not all(saturated)
+    arm = env.unwrapped.arm
+    for wrist, saturated in ((None, False), (0.02, True)):
+        env.reset(seed=0)
+        if wrist is not None:
+            q = arm.q
+            q[4] = wrist
+            arm.set_configuration(q)
+        *_, info = env.step(np.ones(6, np.float32))
+        assert info["saturated"] == saturated == (info["joint_speed_scale"] < 1), wrist
+        assert not info["at_joint_limit"]
 
 
 def test_a_key_reported_twice_is_an_error():
