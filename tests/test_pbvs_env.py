@@ -221,22 +221,31 @@ def test_rendered_sensor_episode_reaches_the_tolerance_and_loses_a_board_out_of_
 
 
 def test_tracking_error_returns_below_tolerance_after_each_displacement():
-    env = gym.make("vsenvs/PBVSArmTracking-v0", displacement_rate=0.01, **_scenario("MFPT-1"))
+    """Displacements on success only (``displacement_rate=0``): after the start and after each
+    of three displacements the true error is within the 1 mm / 1 mrad tolerance again before
+    Remark 1's decay ``|y0| exp(-eta mu0^2 t)`` reaches half of it (``|y| <= 1e-3`` meets both:
+    ``|t_E| = |R_E^T t_E|``), ``|y0|`` the error just after the start or the displacement."""
+    env = gym.make("vsenvs/PBVSArmTracking-v0", displacement_rate=0.0, **_scenario("MFPT-1"))
     policy = PBVSMFPT.from_env(env, eta=0.5)
-    obs, _ = env.reset(seed=2)
-    state, moves, successes = None, [], []
-    for k in range(1500):
+    base = env.unwrapped
+    assert base.tolerance == (0.001, 0.001)
+    rate = policy.eta * nonsingularity(*base.hand_eye_bounds)[1] ** 2  # Remark 1 (1/s)
+
+    def steps_to_tolerance(y0: np.ndarray) -> float:
+        return np.log(np.linalg.norm(y0) / 0.5e-3) / (rate * base.control_period)
+
+    obs, info = env.reset(seed=2)
+    state, since, bound, returns = None, 0, steps_to_tolerance(info["error_true"]), []
+    while len(returns) < 4:  # the start's, then three displacements'
         action, state = policy.predict(obs, state)
         obs, _, terminated, _, info = env.step(action)
         assert not terminated
-        moves += [k] if info["target_moved"] else []
-        successes += [k] if info["is_success"] else []
-        if len(moves) >= 3 and successes and successes[-1] > moves[-1]:
-            break
-    assert len(moves) >= 3
-    for move in moves:
-        assert any(s > move for s in successes)
-    assert env.unwrapped.tolerance == (0.001, 0.001)
+        since += 1
+        if info["target_moved"]:  # on the success of the step before: the error jumps
+            since, bound = 0, steps_to_tolerance(info["error_true"])
+        elif info["is_success"]:
+            returns.append(since)
+        assert since <= bound, (returns, since, bound)
 
 
 def test_tracking_a_moving_target_stays_in_the_prop3_ball():
