@@ -403,6 +403,6 @@ def main(argv: list[str]) -> int:
     if failures:
         repeat = f"python -m benchmarks fuzz --examples {args.examples} --seed {seed}"
         repeat += "".join(f" --suite {suite}" for suite in args.suite or [])
-        print(f"\n{len(failures)} failures (repeat: {repeat}):")
+        print(f"\nfailed cases: {len(failures)} (repeat: {repeat})")
         print("\n".join(f"- {line}" for line in dict.fromkeys(failures)))
     return 1 if failures else 0
