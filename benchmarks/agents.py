@@ -31,6 +31,7 @@ import numpy as np
 import yaml
 
 from vsenvs import agents, sb3zip
+from vsenvs.catalog import DECLARATIONS
 
 __all__ = ["MODELS", "models_command", "plot_curve", "ship", "shipped_agents", "zip_agent"]
 
@@ -60,10 +61,10 @@ def shipped_agents(env_id: str) -> dict[str, Callable[[gym.Env], Any]]:
     """SB3 agents trained on ``env_id`` that the manifest of ``benchmarks/models/`` lists
     (name: loader); each loader checks its zip against the manifest.
 
-    Agents of a goal variant (``...Goal-v0``) trained with HER (hyperparams/*.yml) and are
+    Agents of a goal variant (``...Goal-v1``) trained with HER (hyperparams/*.yml) and are
     named so.
     """
-    her = " + HER" if env_id.endswith("Goal-v0") else ""
+    her = " + HER" if DECLARATIONS[env_id].kind == "goal" else ""
     return {
         f"SB3 {algo.upper()}{her}": _shipped_agent(env_id, algo)
         for algo in agents.shipped_zips(MODELS, env_id)
@@ -156,7 +157,7 @@ model = agents.load_shipped("benchmarks/models", "{env_id}", "{algo}", env)
 
 With SB3 alone (it unpickles the zip's `data`: only for a file you trust), `vsenvs` installed:
 `{algo.upper()}.load("{algo}/{name}_1/{name}.zip", env=env)`. An agent of a goal variant
-(`...Goal-v0`, HER) loads only with `env=`, as SB3 requires for a `HerReplayBuffer`.
+(`...Goal-v1`, HER) loads only with `env=`, as SB3 requires for a `HerReplayBuffer`.
 With rl-baselines3-zoo (`rl_zoo3.record_video` has no `--gym-packages`, so vsenvs is imported
 before it; it renders headless, rgb_array through EGL):
 

@@ -1,4 +1,4 @@
-"""``python -m benchmarks cable``: paper 001's P0 -> PT run on ``vsenvs/CableRobot-v0``.
+"""``python -m benchmarks cable``: paper 001's P0 -> PT run on ``vsenvs/CableRobot-v1``.
 
 * The P0 -> PT run (Section 6) with ``CableMFPT`` at ``r gamma = 2`` through both sensors
   (``position``: true centre + 1 mm noise; ``rgbd``: rendered frame, red-ball detector):
@@ -45,7 +45,7 @@ from vsenvs.robots.cable import (
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-ENV_ID = "vsenvs/CableRobot-v0"
+ENV_ID = "vsenvs/CableRobot-v1"
 TOL = 0.01  # m, Section 6
 #: docs/paper001.md §2.6 (idealised, r = 0.01 m): r gamma -> steps to 10 mm.
 IDEALISED_STEPS = {0.2: 2836, 0.5: 1134, 1: 566, 2: 283, 4: 214, 8: 133, 16: 69}

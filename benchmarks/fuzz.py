@@ -274,12 +274,12 @@ def check_predict(policy: Any, env: gym.Env, observation_: Any) -> str:
 
 # -- the environments and policies the suites share ---------------------------------------------
 POLICIES = {
-    "PBVSMFPT": ("vsenvs/PBVSArm-v0", controllers.PBVSMFPT.from_env),
-    "PBVSGradient": ("vsenvs/PBVSArm-v0", controllers.PBVSGradient.from_env),
-    "CableMFPT": ("vsenvs/CableRobot-v0", controllers.CableMFPT.from_env),
-    "IBVSLyapunovGain": ("vsenvs/IBVS3D-v0", controllers.IBVSLyapunovGain.from_env),
-    "IBVSClassic": ("vsenvs/IBVS3D-v0", controllers.IBVSClassic.from_env),
-    "IBVS2DClassic": ("vsenvs/IBVS2DArm-v0", controllers.IBVS2DClassic.from_env),
+    "PBVSMFPT": ("vsenvs/PBVSArm-v1", controllers.PBVSMFPT.from_env),
+    "PBVSGradient": ("vsenvs/PBVSArm-v1", controllers.PBVSGradient.from_env),
+    "CableMFPT": ("vsenvs/CableRobot-v1", controllers.CableMFPT.from_env),
+    "IBVSLyapunovGain": ("vsenvs/IBVS3D-v1", controllers.IBVSLyapunovGain.from_env),
+    "IBVSClassic": ("vsenvs/IBVS3D-v1", controllers.IBVSClassic.from_env),
+    "IBVS2DClassic": ("vsenvs/IBVS2DArm-v1", controllers.IBVS2DClassic.from_env),
 }
 
 

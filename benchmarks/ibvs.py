@@ -145,7 +145,7 @@ def campaign(sets: tuple[str, ...]) -> tuple[list[str], dict]:
             cells = []
             for theta, spec in zip(THETAS, IDEALISED_TIMES[(name, axis)], strict=True):
                 run = episode(
-                    "vsenvs/IBVS3D-v0",
+                    "vsenvs/IBVS3D-v1",
                     target_features=name,
                     initial_axis=axis,
                     initial_rotation_deg=theta,
@@ -168,7 +168,7 @@ def classical() -> list[str]:
         cells = []
         for law, gain in laws:
             run = episode(
-                "vsenvs/IBVS3D-v0",
+                "vsenvs/IBVS3D-v1",
                 law=law,
                 gain=gain,
                 initial_axis="ra",
@@ -196,7 +196,7 @@ def hidden_oscillations() -> list[str]:
     for label, law, gain in (("Prop. 3", "prop3", 0.0), ("classic λT = 1.5", "classic", 30.0)):
         kwargs = {**CAMPAIGN, "depth_noise": 0.0, "terminate_on_success": False}
         run = episode(
-            "vsenvs/IBVS3D-v0",
+            "vsenvs/IBVS3D-v1",
             law=law,
             gain=gain,
             initial_axis="ra",
@@ -219,7 +219,7 @@ def iiwa(rgbd_starts: int) -> list[str]:
     for k, start in enumerate(IIWA_STARTS):
         for sensor in ("points", "rgbd") if k < rgbd_starts else ("points",):
             kwargs = dict(start)
-            run = episode("vsenvs/IBVS3D-v0", robot="iiwa7", sensor=sensor, **kwargs)
+            run = episode("vsenvs/IBVS3D-v1", robot="iiwa7", sensor=sensor, **kwargs)
             v_max, w_max = run["limits"][0]
             bound = lower_bound(run, v_max, w_max)
             ratio = run["time"] / bound if run["time"] else np.nan
@@ -241,7 +241,7 @@ def grasp() -> list[str]:
     cases += [("iiwa7", rule, "constants") for rule in RULES] + [("iiwa7", "joint", "paper")]
     for robot, rule, landing in cases:
         kwargs = {"velocity_limit_rule": rule} if robot == "iiwa7" else {}
-        run = episode("vsenvs/IBVS3D-v0", robot=robot, landing=landing, **GRASP_START, **kwargs)
+        run = episode("vsenvs/IBVS3D-v1", robot=robot, landing=landing, **GRASP_START, **kwargs)
         steps = run["infos"][1:]
         joints = "— | —"
         if robot == "iiwa7":
@@ -329,7 +329,7 @@ def main(argv: list[str]) -> int:
     sections.append((heading, grasp()))
     bar.update()
     plot_campaign(runs, args.out / "ibvs_campaign.png")
-    tracking = episode("vsenvs/IBVS3DTracking-v0", robot="iiwa7")
+    tracking = episode("vsenvs/IBVS3DTracking-v1", robot="iiwa7")
     plot_tracking(tracking, args.out / "ibvs_tracking.png")
     bar.update()
     peak = max(i["e_M_true"] for i in tracking["infos"])

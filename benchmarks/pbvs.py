@@ -1,4 +1,4 @@
-"""``python -m benchmarks pbvs``: paper 000's regulation experiments on ``vsenvs/PBVSArm-v0``.
+"""``python -m benchmarks pbvs``: paper 000's regulation experiments on ``vsenvs/PBVSArm-v1``.
 
 * The certified non-singularity margins v0, mu0 of every bound set (docs/paper000.md §1.6).
 * Table 1: the six MFPT scenarios (eta = 0.5) and the gradient law (rho = 0.4, Eq. (40)),
@@ -41,7 +41,7 @@ from vsenvs.envs.pbvs_arm import RPY_BOUNDS, SCENARIOS, XYZ_BOUNDS
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-ENV_ID = "vsenvs/PBVSArm-v0"
+ENV_ID = "vsenvs/PBVSArm-v1"
 #: docs/paper000.md §1.8, recommended y, eta = 0.5: idealised median / max time to tolerance (s).
 IDEALISED_TIMES = {
     "MFPT-1": (13.3, 16.6),
@@ -339,7 +339,7 @@ def plot_fig5(runs: dict, path: Path) -> None:
     for ax in axes[1]:
         ax.set_xlabel("time (s)")
     axes[0, 0].legend(fontsize=7)
-    fig.suptitle("PBVSArm-v0: components of y (true), tolerance bands in red (000 Fig. 5)")
+    fig.suptitle("PBVSArm-v1: components of y (true), tolerance bands in red (000 Fig. 5)")
     save_figure(fig, path, dpi=110)
 
 

@@ -1,7 +1,7 @@
 """Soak run: memory and open files over a long rendered run, with their growth per 10,000 steps.
 
 ``python -m benchmarks soak [--steps N]`` steps one environment with a rendered sensor
-(``vsenvs/PBVSArm-v0`` with ``sensor="image"`` at 320x256: every step renders and detects the
+(``vsenvs/PBVSArm-v1`` with ``sensor="image"`` at 320x256: every step renders and detects the
 board) under random actions, resetting whenever an episode ends, and samples the
 process's resident memory (``VmRSS`` of ``/proc/self/status``) and its open file descriptors
 (``/proc/self/fd``) every ``--every`` steps. A leak shows as a steady growth: the table gives
@@ -29,7 +29,7 @@ from benchmarks._files import save_figure, write_text
 #: Steps of one row of the table and of the growth figure.
 BLOCK = 10_000
 #: The environment soaked: every step renders the eye-in-hand camera and detects the board.
-ENV_ID, ENV_KWARGS = "vsenvs/PBVSArm-v0", {"sensor": "image", "image_size": (320, 256)}
+ENV_ID, ENV_KWARGS = "vsenvs/PBVSArm-v1", {"sensor": "image", "image_size": (320, 256)}
 
 
 def rss_mb() -> float:

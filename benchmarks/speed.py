@@ -1,7 +1,7 @@
 """``python -m benchmarks speed``: how fast every environment runs, against what bounds it.
 
 Rows (random actions, :data:`ROWS`): every task of ``vsenvs.ENV_IDS`` with each of its sensors
-(the ``*Goal-v0`` IDs are these tasks behind a goal-dict observation, not timed apart). Each
+(the ``*Goal-v1`` IDs are these tasks behind a goal-dict observation, not timed apart). Each
 reports env steps per second and the real-time factor (simulated seconds per wall second),
 medians of ``--repeats`` timed blocks, beside ratios measured in the same run:
 
@@ -11,7 +11,7 @@ medians of ``--repeats`` timed blocks, beside ratios measured in the same run:
   PPO's on a trivial env with the same spaces (the learner's own cost).
 
 Then ``gym.make_vec`` (sync: N copies stepped in one process) of the training configurations,
-N = 1, 8 and 64. Then the time split of ``vsenvs/PBVSArm-v0`` in closed loop with ``PBVSMFPT``
+N = 1, 8 and 64. Then the time split of ``vsenvs/PBVSArm-v1`` in closed loop with ``PBVSMFPT``
 (MFPT-1 bounds, eta = 0.5): the same calls the env makes are timed (physics = the servo's kinematic
 updates, servo/IK = the rest of the servo, rendering, detection, keypoints, PnP, the rest of
 the step: the task's observation, true error and reward; controller: ``predict``), beside the
@@ -132,7 +132,7 @@ def _loop(
 def measure(sensor: str, size: tuple[int, int], steps: int) -> dict:
     """Throughput of ``steps`` closed-loop steps (untimed pass), then the split (timed pass)."""
     env = gym.make(
-        "vsenvs/PBVSArm-v0",
+        "vsenvs/PBVSArm-v1",
         sensor=sensor,
         image_size=size,
         terminate_on_success=False,
@@ -441,11 +441,11 @@ def target_table(rows: dict, split: dict, step_rtf: float, period: float) -> lis
         return rows[(env_id, tuple(kwargs.items()))]
 
     pbvs, image = (
-        row("vsenvs/PBVSArm-v0", sensor="keypoints"),
-        row("vsenvs/PBVSArm-v0", sensor="image", image_size=(640, 480)),
+        row("vsenvs/PBVSArm-v1", sensor="keypoints"),
+        row("vsenvs/PBVSArm-v1", sensor="image", image_size=(640, 480)),
     )
-    cable = row("vsenvs/CableRobot-v0", sensor="position")
-    ibvs = row("vsenvs/IBVS3D-v0", robot="ideal", sensor="points")
+    cable = row("vsenvs/CableRobot-v1", sensor="position")
+    ibvs = row("vsenvs/IBVS3D-v1", robot="ideal", sensor="points")
     ms = keypoints["split_ms"]
     step = 1e3 / keypoints["steps_per_s"]
     where = (
@@ -562,7 +562,7 @@ def main(argv: list[str]) -> int:
         "",
         *vector_table(vector),
         "",
-        "## PBVSArm-v0 time split (MFPT-1, PBVSMFPT eta = 0.5 in the loop)",
+        "## PBVSArm-v1 time split (MFPT-1, PBVSMFPT eta = 0.5 in the loop)",
         "",
         *split_table(split),
         "",

@@ -24,7 +24,7 @@ from benchmarks.train import EVAL_KWARGS
 from vsenvs import agents, sb3zip
 
 ROOT = Path(__file__).resolve().parent.parent
-CABLE = "vsenvs/CableRobot-v0"
+CABLE = "vsenvs/CableRobot-v1"
 #: (env id, algo) of every agent the manifest lists.
 SHIPPED = sorted(
     (env_id, algo) for env_id in vsenvs.ENV_IDS for algo in agents.shipped_zips(MODELS, env_id)
@@ -126,7 +126,7 @@ def test_a_pickled_payload_in_the_zip_never_runs(tmp_path):
     # And in a models folder the hash check refuses it before anything is read.
     models = shutil.copytree(MODELS, tmp_path / "models")
     agents.model_path(models, CABLE, "ppo").write_bytes(tampered)
-    with pytest.raises(agents.ManifestError, match="vsenvs-CableRobot-v0.zip"):
+    with pytest.raises(agents.ManifestError, match="vsenvs-CableRobot-v1.zip"):
         agents.load_shipped(models, CABLE, "ppo", env)
 
 
@@ -156,7 +156,7 @@ def test_user_zips_load_safely_and_bad_algorithm_names_are_refused(tmp_path):
     with pytest.raises(ValueError, match="algo must name"):
         agents.algorithm_class("nope")
     assert set(shipped_agents(CABLE)) == {"SB3 PPO", "SB3 SAC"}
-    assert set(shipped_agents("vsenvs/IBVS3DGoal-v0")) == {"SB3 SAC + HER"}
+    assert set(shipped_agents("vsenvs/IBVS3DGoal-v1")) == {"SB3 SAC + HER"}
 
 
 @pytest.mark.parametrize(("env_id", "algo"), SHIPPED)
@@ -230,8 +230,8 @@ def test_rl_zoo3_record_video_records_a_shipped_agent_headless(tmp_path):
 
 
 def test_a_zip_is_refused_on_a_task_of_other_spaces_or_for_another_algorithm():
-    env = gym.make("vsenvs/PBVSArm-v0")
-    spaces = r"Box\(\(3,\), float32\) is not the one of vsenvs/PBVSArm-v0, Box\(\(\d+,\), float32\)"
+    env = gym.make("vsenvs/PBVSArm-v1")
+    spaces = r"Box\(\(3,\), float32\) is not the one of vsenvs/PBVSArm-v1, Box\(\(\d+,\), float32\)"
     with pytest.raises(sb3zip.AgentFileError, match=f"mine.zip: its observation space {spaces}"):
         agents.load_zip(_cable_zip(), "ppo", env, name="mine.zip")
     cable = gym.make(CABLE, **EVAL_KWARGS[CABLE])
@@ -321,7 +321,7 @@ def test_compare_refuses_a_bad_agent_before_its_first_job(tmp_path, monkeypatch,
     unknown.write_bytes(_rewrite_data(_cable_zip(), my_schedule=_pickled(1)))
     out = ["--out", str(tmp_path / "out"), "--quick"]
     cases = [
-        ([f"--agent=mine={cable}", "--env", "vsenvs/PBVSArm-v0"], "Box((3,), float32)"),
+        ([f"--agent=mine={cable}", "--env", "vsenvs/PBVSArm-v1"], "Box((3,), float32)"),
         ([f"--agent=mine={unknown}", "--env", CABLE], "'my_schedule' is a pickled object"),
     ]
     for argv, message in cases:

@@ -80,7 +80,7 @@ def test_ray_tasks_give_the_same_episodes_as_local_processes():
     from benchmarks._evaluation import run_jobs
 
     policy = "Lyapunov gain (Prop. 3)"
-    jobs = [Job("vsenvs/IBVS3D-v0", policy, (0, 1), env_kwargs={"robot": "ideal"})]
+    jobs = [Job("vsenvs/IBVS3D-v1", policy, (0, 1), env_kwargs={"robot": "ideal"})]
     local = run_jobs(jobs, workers=1)
     on_ray = run_jobs(jobs, ray_address="local")
     assert [r.__dict__ for r in on_ray] == [r.__dict__ for r in local]
@@ -99,7 +99,7 @@ def test_users_policy_and_agent_run_under_the_builtin_protocol_and_stdout_is_the
     )
     out = tmp_path / "out"
     run = subprocess.run(
-        [sys.executable, "-m", "benchmarks", "compare", "--env", "vsenvs/CableRobot-v0"]
+        [sys.executable, "-m", "benchmarks", "compare", "--env", "vsenvs/CableRobot-v1"]
         + ["--policy", "mine=mymodule:make", "--agent", f"theirs={zip_path}"]
         + ["--quick", "--seeds", "0", "--workers", "2", "--out", str(out)],
         cwd=root,
@@ -110,8 +110,8 @@ def test_users_policy_and_agent_run_under_the_builtin_protocol_and_stdout_is_the
     )
     assert run.returncode == 0, run.stderr
     table = (out / "compare.md").read_text()
-    assert "| CableRobot-v0 | mine | nominal |" in table
-    assert "| CableRobot-v0 | theirs | nominal |" in table
+    assert "| CableRobot-v1 | mine | nominal |" in table
+    assert "| CableRobot-v1 | theirs | nominal |" in table
     # stdout: the table, its legend and the files written, nothing else (no SB3 chatter).
     assert run.stdout.startswith(table)
     rest = run.stdout[len(table) :].split()

@@ -1,4 +1,4 @@
-"""``vsenvs/CableRobot-v0``: plant vs kinematics, sensors, API conformance, closed loops."""
+"""``vsenvs/CableRobot-v1``: plant vs kinematics, sensors, API conformance, closed loops."""
 
 import pickle
 import re
@@ -17,7 +17,7 @@ from vsenvs.envs import cable_robot
 from vsenvs.envs.cable_robot import PT, CableRobotEnv
 from vsenvs.robots.cable import PAPER_MOTORS, check_motor_frame, position, region_violation
 
-ENV_ID = "vsenvs/CableRobot-v0"
+ENV_ID = "vsenvs/CableRobot-v1"
 CENTRE = np.append(PAPER_MOTORS[:, :2].mean(axis=0), 0.35)  # m, far from every edge
 
 

@@ -70,7 +70,7 @@ def test_command_help_is_plain_text(command, capsys):
         (["--policy", "mine"], "--policy: expected NAME=VALUE"),
         (["--policy", "mine=no_such_module_xyz:make"], "cannot import"),
         (
-            ["--policy", "zero action=controllers:CableMFPT", "--env", "vsenvs/CableRobot-v0"],
+            ["--policy", "zero action=controllers:CableMFPT", "--env", "vsenvs/CableRobot-v1"],
             "taken",
         ),
         (["--agent", "a=/no/such.zip"], "not an SB3 zip"),
@@ -112,14 +112,14 @@ def _protocol(argv: list[str]) -> dict:
 
 
 def test_seeds_and_episodes_override_the_protocol_and_env_restricts_it():
-    protocol = _protocol(["--quick", "--seeds", "3-5", "--env", "vsenvs/CableRobot-v0"])
-    assert protocol["envs"] == ("vsenvs/CableRobot-v0",)
+    protocol = _protocol(["--quick", "--seeds", "3-5", "--env", "vsenvs/CableRobot-v1"])
+    assert protocol["envs"] == ("vsenvs/CableRobot-v1",)
     assert protocol["nominal"] == protocol["condition"] == (3, 4, 5)
     assert _protocol(["--episodes", "3", "--full"])["condition"] == (0, 1, 2)
     with pytest.raises(ValueError, match="quick or full"):
         protocol_of(quick=True, full=True)
     jobs = make_jobs(
-        _protocol(["--env", "vsenvs/CableRobot-v0"]),
+        _protocol(["--env", "vsenvs/CableRobot-v1"]),
         {"mine": {"factory": "controllers:CableMFPT"}},
     )
     mine = [j for j in jobs if j.policy == "mine"]

@@ -23,7 +23,7 @@ from benchmarks.protocol import make_jobs
 from benchmarks.report import LOG
 
 ROOT = Path(__file__).resolve().parent.parent
-CABLE = "vsenvs/CableRobot-v0"
+CABLE = "vsenvs/CableRobot-v1"
 
 
 def _episode(policy: str, condition: str = "nominal", seed: int = 0) -> EpisodeResult:
@@ -123,7 +123,7 @@ def test_final_files_are_replaced_atomically(tmp_path):
 
 @pytest.mark.slow
 def test_ctrl_c_stops_a_run_and_writes_what_finished(tmp_path):
-    command = [sys.executable, "-m", "benchmarks", "compare", "--env", "vsenvs/PBVSArm-v0"]
+    command = [sys.executable, "-m", "benchmarks", "compare", "--env", "vsenvs/PBVSArm-v1"]
     run = subprocess.Popen(
         [*command, "--workers", "2", "--out", str(tmp_path)],
         cwd=ROOT,

@@ -38,13 +38,13 @@ for _env_id in vsenvs.ENV_IDS:
 
 
 def test_termination_has_discount_zero_and_truncation_discount_one():
-    env = load("vsenvs/IBVS3D-v0", seed=1, **near_goal(0.0005))
+    env = load("vsenvs/IBVS3D-v1", seed=1, **near_goal(0.0005))
     env.reset()
     step = env.step(np.zeros(6, dtype=np.float32))  # already within tolerance: success
     assert step.last() and step.discount == 0.0
     assert env.step(np.zeros(6, dtype=np.float32)).first()  # the next step resets
 
-    env = load("vsenvs/IBVS3D-v0", seed=1, max_episode_steps=2, **near_goal(0.05))
+    env = load("vsenvs/IBVS3D-v1", seed=1, max_episode_steps=2, **near_goal(0.05))
     steps = [env.reset()] + [env.step(np.zeros(6, dtype=np.float32)) for _ in range(2)]
     assert [s.step_type for s in steps] == [
         dm_env.StepType.FIRST,
@@ -54,7 +54,7 @@ def test_termination_has_discount_zero_and_truncation_discount_one():
     assert [s.discount for s in steps[1:]] == [1.0, 1.0]
 
 
-@pytest.mark.parametrize("env_id", ["vsenvs/CableRobot-v0", "vsenvs/IBVS3DGoal-v0"])
+@pytest.mark.parametrize("env_id", ["vsenvs/CableRobot-v1", "vsenvs/IBVS3DGoal-v1"])
 def test_seeded_episodes_repeat_gymnasiums(env_id):
     """Same seed, same actions: the TimeSteps carry Gymnasium's observations and rewards."""
     adapter = load(env_id, seed=7, max_episode_steps=3)
@@ -78,7 +78,7 @@ def test_seeded_episodes_repeat_gymnasiums(env_id):
 
 
 def test_specs_come_from_the_spaces():
-    env = load("vsenvs/IBVS3D-v0")
+    env = load("vsenvs/IBVS3D-v1")
     spec, spaces = env.observation_spec(), env.gym_env.observation_space.spaces
     assert list(spec) == list(spaces) == ["features", "target", "velocity_limits"]
     for key, space in spaces.items():
@@ -94,7 +94,7 @@ def test_specs_come_from_the_spaces():
 
 def test_dm_control_wrappers_apply():
     """dm_control's action rescaling runs over a loaded task."""
-    env = action_scale.Wrapper(load("vsenvs/CableRobot-v0", seed=0), minimum=-2.0, maximum=2.0)
+    env = action_scale.Wrapper(load("vsenvs/CableRobot-v1", seed=0), minimum=-2.0, maximum=2.0)
     env.reset()
     step = env.step(np.full(3, 2.0, dtype=np.float32))
     assert step.mid() and np.isfinite(step.reward)
@@ -106,4 +106,4 @@ def test_bad_input_is_refused():
     with pytest.raises(TypeError, match="Discrete"):
         space_spec(gym.spaces.Discrete(3), "action")
     with pytest.raises(ValueError, match="seed"):
-        load("vsenvs/CableRobot-v0", seed=-1)
+        load("vsenvs/CableRobot-v1", seed=-1)

@@ -32,7 +32,7 @@ def _settings(suite: str):
 @_settings("construct")
 @given(case=fuzz.construction(), seed=fuzz.seeds)
 # Found by a random run: a ZeroDivisionError in the servo's path search at the first step.
-@example(case=("vsenvs/IBVS3D-v0", {"joint_speed_limit": 1e-12}), seed=0)
+@example(case=("vsenvs/IBVS3D-v1", {"joint_speed_limit": 1e-12}), seed=0)
 def test_any_constructor_kwargs_build_a_valid_env_or_are_named(case, seed):
     env_id, kwargs = case
     OUTCOMES["construct", fuzz.check_construction(env_id, kwargs, seed)] += 1

@@ -12,8 +12,8 @@ from controllers.geometry import exp_so3, pbvs_error, pose
 from vsenvs.goal import batched_pbvs_error
 
 GOAL_ENVS = {
-    "vsenvs/IBVS3DGoal-v0": {"robot": "ideal"},
-    "vsenvs/PBVSArmGoal-v0": {},
+    "vsenvs/IBVS3DGoal-v1": {"robot": "ideal"},
+    "vsenvs/PBVSArmGoal-v1": {},
 }
 
 
@@ -44,8 +44,8 @@ def test_goal_variant_passes_check_env_and_rewards_with_compute_reward(env_id):
 
 def test_goal_variant_has_the_task_dynamics():
     """Same seed, same actions: the goal variant's info equals the task's."""
-    task = gym.make("vsenvs/IBVS3D-v0", robot="ideal")
-    goal = gym.make("vsenvs/IBVS3DGoal-v0", robot="ideal")
+    task = gym.make("vsenvs/IBVS3D-v1", robot="ideal")
+    goal = gym.make("vsenvs/IBVS3DGoal-v1", robot="ideal")
     observation, _ = task.reset(seed=5)
     goal_observation, _ = goal.reset(seed=5)
     np.testing.assert_array_equal(goal_observation["achieved_goal"], observation["features"])
@@ -83,7 +83,7 @@ def near_goal(translation: float) -> dict:
 @pytest.mark.parametrize("translation", [0.0005, 0.05])
 def test_compute_terminated_agrees_with_the_step(translation):
     """Measured without error, the goals' termination is the step's (success at 0.5 mm)."""
-    env = gym.make("vsenvs/IBVS3DGoal-v0", **near_goal(translation))
+    env = gym.make("vsenvs/IBVS3DGoal-v1", **near_goal(translation))
     env.reset(seed=1)
     observation, _, terminated, truncated, info = env.step(np.zeros(6, dtype=np.float32))
     assert terminated == info["is_success"] == (translation < 0.002)
@@ -93,17 +93,17 @@ def test_compute_terminated_agrees_with_the_step(translation):
 
 
 def test_compute_terminated_is_the_success_tolerance_over_a_batch():
-    ibvs = gym.make("vsenvs/IBVS3DGoal-v0", **near_goal(0.05)).unwrapped
+    ibvs = gym.make("vsenvs/IBVS3DGoal-v1", **near_goal(0.05)).unwrapped
     desired = np.zeros((3, 18))
     achieved = desired.copy()
     achieved[:, 0] = np.sqrt(6) * ibvs.success_tolerance * np.array([0.9, 1.1, 0.0])
     np.testing.assert_array_equal(ibvs.compute_terminated(achieved, desired, None), [1, 0, 1])
     np.testing.assert_array_equal(ibvs.compute_truncated(achieved, desired, None), [0, 0, 0])
     kwargs = {**near_goal(0.05), "terminate_on_success": False}
-    tracking = gym.make("vsenvs/IBVS3DGoal-v0", **kwargs).unwrapped
+    tracking = gym.make("vsenvs/IBVS3DGoal-v1", **kwargs).unwrapped
     assert not tracking.compute_terminated(achieved, desired, None).any()
 
-    pbvs = gym.make("vsenvs/PBVSArmGoal-v0").unwrapped
+    pbvs = gym.make("vsenvs/PBVSArmGoal-v1").unwrapped
     t_tol, r_tol = pbvs.tolerance
     desired = np.zeros((2, 2, 6))
     desired[0, :, 2] = 0.5  # the board 0.5 m ahead; row 1 at the camera, so y_t = 0 there

@@ -160,7 +160,7 @@ def test_batched_predict_equals_single_and_saturation_keeps_direction():
 
 
 class FakeEnv:
-    """The public attributes IBVS2DClassic.from_env reads (vsenvs/IBVS2DArm-v0's contract)."""
+    """The public attributes IBVS2DClassic.from_env reads (vsenvs/IBVS2DArm-v1's contract)."""
 
     def __init__(self, n_points=4, with_depths=True):
         self.action_scale = SCALE.copy()

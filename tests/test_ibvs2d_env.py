@@ -1,4 +1,4 @@
-"""IBVS2DArm-v0: the composition of the PBVS rig's parts with a classical 2-D IBVS task."""
+"""IBVS2DArm-v1: the composition of the PBVS rig's parts with a classical 2-D IBVS task."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from vsenvs.camera import transform_points
 from vsenvs.envs.ibvs2d_arm import IBVS2DArmEnv
 from vsenvs.envs.pbvs_arm import PBVSArmEnv
 
-ENV_ID = "vsenvs/IBVS2DArm-v0"
+ENV_ID = "vsenvs/IBVS2DArm-v1"
 
 
 def _episode(env, policy, seed: int) -> tuple[dict, int]:
@@ -94,7 +94,7 @@ def test_the_camera_is_servoed_and_the_hand_eye_is_known():
     env.reset(seed=0)
     base = env.unwrapped
     assert base.plant.site == "camera"
-    np.testing.assert_allclose(base.hand_eye, gym.make("vsenvs/PBVSArm-v0").unwrapped.hand_eye)
+    np.testing.assert_allclose(base.hand_eye, gym.make("vsenvs/PBVSArm-v1").unwrapped.hand_eye)
     assert not isinstance(base, PBVSArmEnv)  # a composition of the same parts, not a subclass
 
 

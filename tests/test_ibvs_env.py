@@ -22,7 +22,7 @@ from vsenvs.envs import ibvs3d
 from vsenvs.envs.ibvs3d import IBVS3DEnv, IBVS3DTrackingEnv
 from vsenvs.envs.target_motion import human_like_motion
 
-IDS = ["vsenvs/IBVS3D-v0", "vsenvs/IBVS3DTracking-v0"]
+IDS = ["vsenvs/IBVS3D-v1", "vsenvs/IBVS3DTracking-v1"]
 THETAS = (180, 179, 170, 160, 150, 140, 120)
 CAMPAIGN = {"robot": "ideal", "check_visibility": False, "initial_translation": (0.3, 0, 0)}
 
@@ -39,7 +39,7 @@ def rollout(env, policy, max_steps=10_000):
     return infos
 
 
-def run(env_id="vsenvs/IBVS3D-v0", seed=0, policy=None, **kwargs):
+def run(env_id="vsenvs/IBVS3D-v1", seed=0, policy=None, **kwargs):
     env = gym.make(env_id, **kwargs)
     env.reset(seed=seed)
     policy = policy or IBVSLyapunovGain.from_env(env)
@@ -70,7 +70,7 @@ def test_gymnasium_and_sb3_checkers_without_warnings(env_id, robot, sensor):
 
 def test_render_modes_and_close_twice():
     for mode in ("rgb_array", "depth_array"):
-        env = gym.make("vsenvs/IBVS3D-v0", robot="ideal", render_mode=mode, render_size=(64, 48))
+        env = gym.make("vsenvs/IBVS3D-v1", robot="ideal", render_mode=mode, render_size=(64, 48))
         env.reset(seed=0)
         frame = env.render()
         assert frame.shape[:2] == (48, 64)
@@ -81,7 +81,7 @@ def test_render_modes_and_close_twice():
 @pytest.mark.parametrize("robot", ["ideal", "iiwa7"])
 def test_seeded_rollouts_are_identical_and_seeds_differ(robot):
     def trace(seed):
-        env = gym.make("vsenvs/IBVS3D-v0", robot=robot)
+        env = gym.make("vsenvs/IBVS3D-v1", robot=robot)
         obs, _ = env.reset(seed=seed)
         out = [obs["features"]]
         rng = np.random.default_rng(0)
@@ -113,7 +113,7 @@ def test_the_error_is_that_of_the_current_true_features(env_id, robot):
 
 
 def test_async_vector_env_and_pickling():
-    envs = gym.make_vec("vsenvs/IBVS3D-v0", num_envs=2, vectorization_mode="async", robot="ideal")
+    envs = gym.make_vec("vsenvs/IBVS3D-v1", num_envs=2, vectorization_mode="async", robot="ideal")
     obs, _ = envs.reset(seed=0)
     policy = IBVSLyapunovGain.from_env(envs)
     for _ in range(3):
@@ -122,7 +122,7 @@ def test_async_vector_env_and_pickling():
     assert obs["features"].shape == (2, 18)
     envs.close()
 
-    env = gym.make("vsenvs/IBVS3D-v0", robot="iiwa7").unwrapped
+    env = gym.make("vsenvs/IBVS3D-v1", robot="iiwa7").unwrapped
     env.reset(seed=3)
     clone = pickle.loads(pickle.dumps(env))
     action = np.array([0.2, -0.1, 0.1, 0.05, 0.1, -0.2], dtype=np.float32)
@@ -132,14 +132,14 @@ def test_async_vector_env_and_pickling():
 
 @pytest.mark.parametrize("law", [IBVSLyapunovGain, IBVSClassic])
 def test_from_env_reads_only_public_attributes(law):
-    spy = PublicReads(gym.make("vsenvs/IBVS3D-v0", robot="ideal", target_features="rectangle"))
+    spy = PublicReads(gym.make("vsenvs/IBVS3D-v1", robot="ideal", target_features="rectangle"))
     policy = law.from_env(spy)
     assert spy.read == {"action_scale", "control_period", "observation_space"}
     assert policy.n_points == 4 and policy.control_period == 0.05
 
 
 def test_policies_through_wrappers_and_evaluate_policy():
-    env = gym.make("vsenvs/IBVS3D-v0", robot="ideal")
+    env = gym.make("vsenvs/IBVS3D-v1", robot="ideal")
     vec = DummyVecEnv([lambda: env])
     policy = IBVSLyapunovGain.from_env(vec)
     assert policy.control_period == 0.05 and np.allclose(policy.action_scale[3:], 0.75)
@@ -186,7 +186,7 @@ def test_noise_free_campaign_decreases_strictly(axis):
 
 
 def test_classical_law_saturated_keeps_the_limits():
-    env = gym.make("vsenvs/IBVS3D-v0", initial_axis="ra", initial_rotation_deg=150, **CAMPAIGN)
+    env = gym.make("vsenvs/IBVS3D-v1", initial_axis="ra", initial_rotation_deg=150, **CAMPAIGN)
     obs, _ = env.reset(seed=0)
     fast = IBVSClassic.from_env(env, gain=10.0)
     v_max, w_max = obs["velocity_limits"]
@@ -218,12 +218,12 @@ def test_iiwa_converges_under_the_joint_speed_limit(start, sensor):
 
 
 def test_iiwa_limits_come_from_the_jacobian():
-    env = gym.make("vsenvs/IBVS3D-v0", robot="iiwa7")
+    env = gym.make("vsenvs/IBVS3D-v1", robot="iiwa7")
     obs, _ = env.reset(seed=0)
     v_max, w_max = obs["velocity_limits"]
     assert 0 < v_max < 0.1 and 0 < w_max < 0.75
     assert np.isclose(w_max / v_max, 7.5, rtol=1e-5)
-    svd = gym.make("vsenvs/IBVS3D-v0", robot="iiwa7", velocity_limit_rule="svd")
+    svd = gym.make("vsenvs/IBVS3D-v1", robot="iiwa7", velocity_limit_rule="svd")
     obs_svd, _ = svd.reset(seed=0)
     assert not np.allclose(obs_svd["velocity_limits"], obs["velocity_limits"])
 
@@ -246,11 +246,11 @@ def test_joint_rule_at_the_grasp_start_is_fast_and_within_the_joint_limit():
         times[rule] = first_success_time(infos)
     assert times["joint"] <= times["nominal"] and times["joint"] <= times["svd"] / 2, times
     with pytest.warns(UserWarning, match="joint-speed limit"):
-        gym.make("vsenvs/IBVS3D-v0", robot="iiwa7", velocity_limit_rule="paper")
+        gym.make("vsenvs/IBVS3D-v1", robot="iiwa7", velocity_limit_rule="paper")
 
 
 def test_paper_landing_from_env():
-    env = gym.make("vsenvs/IBVS3D-v0", robot="ideal", max_linear_speed=0.2)
+    env = gym.make("vsenvs/IBVS3D-v1", robot="ideal", max_linear_speed=0.2)
     law = IBVSLyapunovGain.from_env(env, landing="paper", max_acceleration=5.0)
     assert law.e_H == pytest.approx(3 * 0.2**2 / 10) and law.mu == pytest.approx(0.25 / 6**0.5)
     default = IBVSLyapunovGain.from_env(env)
@@ -285,7 +285,7 @@ def test_human_like_motion_is_the_sum_of_its_cosine_segments():
 
 @pytest.mark.parametrize("robot", ["ideal", "iiwa7"])
 def test_tracking_error_bounded_and_recovers(robot):
-    infos = run("vsenvs/IBVS3DTracking-v0", robot=robot)
+    infos = run("vsenvs/IBVS3DTracking-v1", robot=robot)
     assert len(infos) == 961  # success never ends the episode
     e_M = np.array([i["e_M_true"] for i in infos])
     t = np.arange(len(e_M)) * 0.05
@@ -312,7 +312,7 @@ def test_tracking_error_bounded_and_recovers(robot):
     "action", [np.full(6, np.nan), np.array([0, 0, np.inf, 0, 0, 0]), np.zeros(5)]
 )
 def test_bad_actions_raise(action):
-    env = gym.make("vsenvs/IBVS3D-v0", robot="ideal")
+    env = gym.make("vsenvs/IBVS3D-v1", robot="ideal")
     env.reset(seed=0)
     with pytest.raises(ValueError):
         env.step(action)
@@ -335,20 +335,20 @@ def test_bad_actions_raise(action):
 )
 def test_bad_kwargs_raise(kwargs):
     with pytest.raises(ValueError):
-        gym.make("vsenvs/IBVS3D-v0", **{"robot": "ideal", **kwargs})
+        gym.make("vsenvs/IBVS3D-v1", **{"robot": "ideal", **kwargs})
 
 
 @pytest.mark.parametrize("name", ["max_linear_speed", "max_angular_speed"])
 def test_speeds_above_their_bound_are_named(name):
     """1e300 m/s or rad/s gave Gymnasium's float32 Box error instead of naming the kwarg."""
     with pytest.raises(ValueError, match=name):
-        gym.make("vsenvs/IBVS3D-v0", robot="ideal", **{name: 1e300})
-    gym.make("vsenvs/IBVS3D-v0", robot="ideal", **{name: 10.0}).close()  # the bound itself
+        gym.make("vsenvs/IBVS3D-v1", robot="ideal", **{name: 1e300})
+    gym.make("vsenvs/IBVS3D-v1", robot="ideal", **{name: 10.0}).close()  # the bound itself
 
 
 def test_a_start_no_draw_can_reach_is_named_at_reset():
     """Was a RuntimeError: no iiwa start 10 m behind the goal along the optical axis."""
-    env = gym.make("vsenvs/IBVS3DTracking-v0", initial_translation=(0.0, 0.0, 10.0))
+    env = gym.make("vsenvs/IBVS3DTracking-v1", initial_translation=(0.0, 0.0, 10.0))
     with pytest.raises(ValueError, match="initial_translation"):
         env.reset(seed=0)
 
@@ -357,7 +357,7 @@ def test_a_start_no_draw_can_reach_is_named_at_reset():
 def test_points_out_of_view_are_flagged_and_too_few_end_the_episode(min_visible, ends):
     """p0 = (0.2, 0, 0) m pushes two of the six points past the image's right edge."""
     env = gym.make(
-        "vsenvs/IBVS3D-v0",
+        "vsenvs/IBVS3D-v1",
         robot="ideal",
         initial_rotation_deg=0.0,
         initial_axis="ra",
@@ -377,7 +377,7 @@ def test_points_out_of_view_are_flagged_and_too_few_end_the_episode(min_visible,
 @pytest.mark.parametrize("sensor", ["points", "rgbd"])
 def test_points_out_of_view_end_the_episode(sensor):
     env = gym.make(
-        "vsenvs/IBVS3D-v0",
+        "vsenvs/IBVS3D-v1",
         robot="ideal",
         sensor=sensor,
         initial_rotation_deg=180,

@@ -138,7 +138,7 @@ for env_id in vsenvs.ENV_IDS:
     env.reset(seed=0)
     env.step(env.action_space.sample())
     env.close()
-vsenvs.dm_env.load("vsenvs/CableRobot-v0", seed=0).reset()
+vsenvs.dm_env.load("vsenvs/CableRobot-v1", seed=0).reset()
 print(json.dumps([vsenvs.__file__, controllers.__file__, sorted(sys.modules)]))
 """
 

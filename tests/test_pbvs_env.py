@@ -1,4 +1,4 @@
-"""PBVSArm-v0 / PBVSArmTracking-v0 (issue 3, acceptance 3-7): API, closed loops, bad input."""
+"""PBVSArm-v1 / PBVSArmTracking-v1 (issue 3, acceptance 3-7): API, closed loops, bad input."""
 
 import logging
 import pickle
@@ -28,7 +28,7 @@ from vsenvs.envs.pbvs_arm import (
 )
 from vsenvs.sensors import checkerboard
 
-IDS = ["vsenvs/PBVSArm-v0", "vsenvs/PBVSArmTracking-v0"]
+IDS = ["vsenvs/PBVSArm-v1", "vsenvs/PBVSArmTracking-v1"]
 MFPT1 = (RPY_BOUNDS["RPY-a"], XYZ_BOUNDS["XYZ-a"])
 
 
@@ -103,12 +103,12 @@ def test_docstring_has_the_gymnasium_sections_and_its_defaults_match_the_signatu
 
 
 def test_async_vector_env_pickling_and_render_modes():
-    envs = gym.make_vec("vsenvs/PBVSArm-v0", num_envs=2, vectorization_mode="async")
+    envs = gym.make_vec("vsenvs/PBVSArm-v1", num_envs=2, vectorization_mode="async")
     obs, _ = envs.reset(seed=0)
     obs, rewards, *_ = envs.step(np.zeros((2, 6), np.float32))
     assert obs.shape == (2, 6) and rewards.shape == (2,)
     envs.close()
-    env = gym.make("vsenvs/PBVSArm-v0", render_mode="rgb_array").unwrapped
+    env = gym.make("vsenvs/PBVSArm-v1", render_mode="rgb_array").unwrapped
     env.reset(seed=5)
     clone = pickle.loads(pickle.dumps(env))
     action = np.full(6, 0.1, np.float32)
@@ -116,7 +116,7 @@ def test_async_vector_env_pickling_and_render_modes():
     frame = clone.render()
     assert frame.shape == (480, 640, 3) and frame.dtype == np.uint8 and frame.std() > 5
     assert env.metadata["render_fps"] == pytest.approx(1 / env.control_period)
-    depth = gym.make("vsenvs/PBVSArm-v0", render_mode="depth_array").unwrapped
+    depth = gym.make("vsenvs/PBVSArm-v1", render_mode="depth_array").unwrapped
     depth.reset(seed=0)
     assert depth.render().shape == (480, 640) and np.all(depth.render() > 0)
     for e in (env, clone, depth):
@@ -125,7 +125,7 @@ def test_async_vector_env_pickling_and_render_modes():
 
 
 def test_start_state_and_info():
-    env = gym.make("vsenvs/PBVSArm-v0").unwrapped
+    env = gym.make("vsenvs/PBVSArm-v1").unwrapped
     obs, info = env.reset(seed=1)
     assert info["translation_error"] == pytest.approx(0.2, abs=1e-6)
     assert info["rotation_error"] == pytest.approx(0.35, abs=1e-6)
@@ -140,7 +140,7 @@ def test_start_state_and_info():
 
 
 def test_a_frame_computes_the_true_pose_once_and_it_is_fresh_outside_frames():
-    env = gym.make("vsenvs/PBVSArm-v0")
+    env = gym.make("vsenvs/PBVSArm-v1")
     base = env.unwrapped
     env.reset(seed=0)
     computed, board_in_camera = [], base._board_in_camera
@@ -160,7 +160,7 @@ def test_a_frame_computes_the_true_pose_once_and_it_is_fresh_outside_frames():
 
 @pytest.mark.parametrize("scenario", sorted(SCENARIOS))
 def test_mfpt_reaches_the_tolerance_in_every_table1_scenario(scenario):
-    env = gym.make("vsenvs/PBVSArm-v0", **_scenario(scenario))
+    env = gym.make("vsenvs/PBVSArm-v1", **_scenario(scenario))
     policy = PBVSMFPT.from_env(env, eta=0.5)
     for seed in range(3):
         success, steps, norms, info = _rollout(env, policy, seed)
@@ -173,7 +173,7 @@ def test_mfpt_reaches_the_tolerance_in_every_table1_scenario(scenario):
 
 @pytest.mark.parametrize("camera", ["CAM-a", "CAM-b"])
 def test_gradient_law_reaches_the_tolerance(camera):
-    env = gym.make("vsenvs/PBVSArm-v0", hand_eye=camera)
+    env = gym.make("vsenvs/PBVSArm-v1", hand_eye=camera)
     env.reset(seed=0)
     policy = PBVSGradient.from_env(env, rho=0.4)
     for seed in range(3):
@@ -182,7 +182,7 @@ def test_gradient_law_reaches_the_tolerance(camera):
 
 
 def test_evaluate_policy_with_a_success_rate_callback():
-    env = Monitor(gym.make("vsenvs/PBVSArm-v0", **_scenario("MFPT-1")))
+    env = Monitor(gym.make("vsenvs/PBVSArm-v1", **_scenario("MFPT-1")))
     successes = []
 
     def callback(local_vars, _globals):
@@ -200,7 +200,7 @@ def test_evaluate_policy_with_a_success_rate_callback():
 
 def test_rendered_sensor_episode_reaches_the_tolerance_and_loses_a_board_out_of_view():
     env = gym.make(
-        "vsenvs/PBVSArm-v0",
+        "vsenvs/PBVSArm-v1",
         sensor="image",
         image_size=(640, 480),
         max_lost_frames=1,
@@ -225,7 +225,7 @@ def test_tracking_error_returns_below_tolerance_after_each_displacement():
     of three displacements the true error is within the 1 mm / 1 mrad tolerance again before
     Remark 1's decay ``|y0| exp(-eta mu0^2 t)`` reaches half of it (``|y| <= 1e-3`` meets both:
     ``|t_E| = |R_E^T t_E|``), ``|y0|`` the error just after the start or the displacement."""
-    env = gym.make("vsenvs/PBVSArmTracking-v0", displacement_rate=0.0, **_scenario("MFPT-1"))
+    env = gym.make("vsenvs/PBVSArmTracking-v1", displacement_rate=0.0, **_scenario("MFPT-1"))
     policy = PBVSMFPT.from_env(env, eta=0.5)
     base = env.unwrapped
     assert base.tolerance == (0.001, 0.001)
@@ -250,7 +250,7 @@ def test_tracking_error_returns_below_tolerance_after_each_displacement():
 
 def test_tracking_a_moving_target_stays_in_the_prop3_ball():
     env = gym.make(
-        "vsenvs/PBVSArmTracking-v0",
+        "vsenvs/PBVSArmTracking-v1",
         target_speed=(0.005, 0.01),
         displacement_rate=0.0,
         displace_on_success=False,
@@ -278,7 +278,7 @@ def test_tracking_a_moving_target_stays_in_the_prop3_ball():
 
 
 def test_bad_actions_raise_and_a_lost_board_ends_the_episode():
-    env = gym.make("vsenvs/PBVSArm-v0", max_lost_frames=2)
+    env = gym.make("vsenvs/PBVSArm-v1", max_lost_frames=2)
     env.reset(seed=0)
     for bad in (np.full(6, np.nan), np.array([np.inf, 0, 0, 0, 0, 0]), np.zeros(5)):
         with pytest.raises(ValueError):
@@ -310,11 +310,11 @@ def test_bad_actions_raise_and_a_lost_board_ends_the_episode():
 )
 def test_invalid_construction_raises(kwargs, match):
     with pytest.raises((ValueError, TypeError), match=match):
-        gym.make("vsenvs/PBVSArm-v0", **kwargs)
+        gym.make("vsenvs/PBVSArm-v1", **kwargs)
 
 
 def test_from_env_reads_only_public_attributes():
-    env = gym.make("vsenvs/PBVSArm-v0", **_scenario("MFPT-4"))
+    env = gym.make("vsenvs/PBVSArm-v1", **_scenario("MFPT-4"))
     env.reset(seed=0)
     spy = PublicReads(env)  # refuses private attributes, records the public ones read
     policy = PBVSMFPT.from_env(spy, eta=0.5)
@@ -328,7 +328,7 @@ def test_from_env_reads_only_public_attributes():
 
 
 def test_from_env_warns_when_the_gain_is_too_high_for_the_period(caplog):
-    env = gym.make("vsenvs/PBVSArm-v0", **_scenario("MFPT-1"))
+    env = gym.make("vsenvs/PBVSArm-v1", **_scenario("MFPT-1"))
     with caplog.at_level(logging.WARNING, logger="controllers.pbvs"):
         PBVSMFPT.from_env(env, eta=6.0)  # eta tau = 0.9: fine
         PBVSGradient.from_env(env, rho=0.4)
@@ -340,13 +340,13 @@ def test_from_env_warns_when_the_gain_is_too_high_for_the_period(caplog):
 
 def test_hand_eye_outside_the_bounds_warns():
     with pytest.warns(UserWarning, match="outside hand_eye_bounds"):
-        gym.make("vsenvs/PBVSArm-v0", hand_eye="CAM-b", hand_eye_bounds=MFPT1)
+        gym.make("vsenvs/PBVSArm-v1", hand_eye="CAM-b", hand_eye_bounds=MFPT1)
 
 
 def test_euler_coordinates_observe_the_paper_error_and_converge_with_mfpt():
     """``error_coordinates="euler"``: y = (t_E, XYZ-Euler(R_E)) (Eq. (15)); MFPT with the same
     polytope reaches the tolerance (docs/paper000.md §1.8's euler column); the default is log."""
-    env = gym.make("vsenvs/PBVSArm-v0", error_coordinates="euler", **_scenario("MFPT-1"))
+    env = gym.make("vsenvs/PBVSArm-v1", error_coordinates="euler", **_scenario("MFPT-1"))
     obs, info = env.reset(seed=0)
     base = env.unwrapped
     E = base.T_cstar_o @ inverse(base.true_object_pose())
@@ -358,13 +358,13 @@ def test_euler_coordinates_observe_the_paper_error_and_converge_with_mfpt():
     assert success and steps * 0.15 < 25.0
     with pytest.raises(ValueError, match="error_coordinates"):
         PBVSMFPT.from_env(env, error_coordinates="log")
-    log_env = gym.make("vsenvs/PBVSArm-v0", **_scenario("MFPT-1"))
+    log_env = gym.make("vsenvs/PBVSArm-v1", **_scenario("MFPT-1"))
     assert log_env.unwrapped.error_coordinates == "log"
     assert PBVSMFPT.from_env(log_env).error_coordinates == "log"
 
 
 def test_gradient_calibration_error_is_drawn_from_the_seed():
-    env = gym.make("vsenvs/PBVSArm-v0")
+    env = gym.make("vsenvs/PBVSArm-v1")
     obs, _ = env.reset(seed=0)
     H = env.unwrapped.hand_eye
     exact = PBVSGradient.from_env(env, rho=0.4, hand_eye_error=(0.0, 0.0), seed=9)
@@ -402,7 +402,7 @@ def test_gradient_calibration_error_is_drawn_from_the_seed():
     ],
 )
 def test_gradient_calibration_error_arguments_are_validated(kwargs, error):
-    env = gym.make("vsenvs/PBVSArm-v0")
+    env = gym.make("vsenvs/PBVSArm-v1")
     with pytest.raises(error, match="hand_eye_error|seed"):
         PBVSGradient.from_env(env, **kwargs)
 
@@ -411,7 +411,7 @@ def test_rendered_sensor_episodes_repeat_and_a_board_jump_is_found_again():
     """The image search starts near the previous frame's corners: that state is reset with
     the episode (same seed, same episode after another one), and a board that jumps out of
     the search region is found by the whole-image search."""
-    env = gym.make("vsenvs/PBVSArm-v0", sensor="image", image_size=(640, 480))
+    env = gym.make("vsenvs/PBVSArm-v1", sensor="image", image_size=(640, 480))
     base = env.unwrapped
 
     def trace(seed):

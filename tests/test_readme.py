@@ -31,7 +31,7 @@ def test_the_other_python_examples_run():
         namespace: dict = {}
         exec(compile(block, "README.md", "exec"), namespace)  # noqa: S102
         if "make" in namespace:  # a --policy factory: it must give a working policy
-            env = gym.make("vsenvs/CableRobot-v0")
+            env = gym.make("vsenvs/CableRobot-v1")
             observation, _ = env.reset(seed=0)
             action, _ = namespace["make"](env).predict(observation)
             assert env.action_space.contains(action)

@@ -17,7 +17,7 @@ from gymnasium.envs.registration import load_env_creator
 import vsenvs
 from vsenvs.envs.base import project
 
-BOARD_IDS = ["vsenvs/PBVSArm-v0", "vsenvs/IBVS2DArm-v0"]
+BOARD_IDS = ["vsenvs/PBVSArm-v1", "vsenvs/IBVS2DArm-v1"]
 
 
 @pytest.mark.parametrize("env_id", vsenvs.ENV_IDS)
@@ -30,40 +30,40 @@ def test_a_control_period_that_would_hang_a_step_is_refused(env_id):
 
 
 NONSENSE = [
-    ("vsenvs/CableRobot-v0", {"terminate_on_success": 1}, TypeError, "terminate_on_success"),
-    ("vsenvs/IBVS3D-v0", {"terminate_on_success": "False"}, TypeError, "terminate_on_success"),
-    ("vsenvs/PBVSArm-v0", {"terminate_on_success": np.float64(1)}, TypeError, "terminate_on"),
-    ("vsenvs/CableRobot-v0", {"success_tolerance": math.inf}, ValueError, "success_tolerance"),
-    ("vsenvs/IBVS3D-v0", {"success_tolerance": math.inf}, ValueError, "success_tolerance"),
-    ("vsenvs/IBVS2DArm-v0", {"success_tolerance": math.nan}, ValueError, "success_tolerance"),
-    ("vsenvs/CableRobot-v0", {"success_tolerance": 0.0}, ValueError, "success_tolerance"),
-    ("vsenvs/IBVS3D-v0", {"success_tolerance": -0.1}, ValueError, "success_tolerance"),
-    ("vsenvs/CableRobot-v0", {"region_penalty": math.inf}, ValueError, "region_penalty"),
-    ("vsenvs/CableRobot-v0", {"max_lost_frames": 2.5}, TypeError, "max_lost_frames"),
-    ("vsenvs/IBVS3D-v0", {"max_lost_frames": -1}, ValueError, "max_lost_frames"),
-    ("vsenvs/CableRobot-v0", {"region_margin": math.nan}, ValueError, "region_margin"),
-    ("vsenvs/CableRobot-v0", {"region_margin": -0.01}, ValueError, "region_margin"),
-    ("vsenvs/CableRobot-v0", {"slack_tolerance": math.nan}, ValueError, "slack_tolerance"),
-    ("vsenvs/CableRobot-v0", {"slack_tolerance": -1e-4}, ValueError, "slack_tolerance"),
-    ("vsenvs/PBVSArm-v0", {"render_size": (20000, 20000)}, ValueError, "render_size"),
-    ("vsenvs/IBVS3D-v0", {"render_size": (0, 0)}, ValueError, "render_size"),
-    ("vsenvs/CableRobot-v0", {"control_period": "abc"}, TypeError, "control_period"),
-    ("vsenvs/IBVS3D-v0", {"initial_translation": (math.nan, 0, 0)}, ValueError, "initial_transl"),
-    ("vsenvs/PBVSArm-v0", {"start_translation": math.nan}, ValueError, "start_translation"),
-    ("vsenvs/CableRobot-v0", {"latency": 1e300}, ValueError, "latency"),  # was OverflowError
-    ("vsenvs/IBVS3D-v0", {"control_period": 1e-300}, ValueError, "control_period"),
-    ("vsenvs/PBVSArm-v0", {"fovy_deg": 2.5}, ValueError, "fovy_deg"),  # RuntimeError at reset
+    ("vsenvs/CableRobot-v1", {"terminate_on_success": 1}, TypeError, "terminate_on_success"),
+    ("vsenvs/IBVS3D-v1", {"terminate_on_success": "False"}, TypeError, "terminate_on_success"),
+    ("vsenvs/PBVSArm-v1", {"terminate_on_success": np.float64(1)}, TypeError, "terminate_on"),
+    ("vsenvs/CableRobot-v1", {"success_tolerance": math.inf}, ValueError, "success_tolerance"),
+    ("vsenvs/IBVS3D-v1", {"success_tolerance": math.inf}, ValueError, "success_tolerance"),
+    ("vsenvs/IBVS2DArm-v1", {"success_tolerance": math.nan}, ValueError, "success_tolerance"),
+    ("vsenvs/CableRobot-v1", {"success_tolerance": 0.0}, ValueError, "success_tolerance"),
+    ("vsenvs/IBVS3D-v1", {"success_tolerance": -0.1}, ValueError, "success_tolerance"),
+    ("vsenvs/CableRobot-v1", {"region_penalty": math.inf}, ValueError, "region_penalty"),
+    ("vsenvs/CableRobot-v1", {"max_lost_frames": 2.5}, TypeError, "max_lost_frames"),
+    ("vsenvs/IBVS3D-v1", {"max_lost_frames": -1}, ValueError, "max_lost_frames"),
+    ("vsenvs/CableRobot-v1", {"region_margin": math.nan}, ValueError, "region_margin"),
+    ("vsenvs/CableRobot-v1", {"region_margin": -0.01}, ValueError, "region_margin"),
+    ("vsenvs/CableRobot-v1", {"slack_tolerance": math.nan}, ValueError, "slack_tolerance"),
+    ("vsenvs/CableRobot-v1", {"slack_tolerance": -1e-4}, ValueError, "slack_tolerance"),
+    ("vsenvs/PBVSArm-v1", {"render_size": (20000, 20000)}, ValueError, "render_size"),
+    ("vsenvs/IBVS3D-v1", {"render_size": (0, 0)}, ValueError, "render_size"),
+    ("vsenvs/CableRobot-v1", {"control_period": "abc"}, TypeError, "control_period"),
+    ("vsenvs/IBVS3D-v1", {"initial_translation": (math.nan, 0, 0)}, ValueError, "initial_transl"),
+    ("vsenvs/PBVSArm-v1", {"start_translation": math.nan}, ValueError, "start_translation"),
+    ("vsenvs/CableRobot-v1", {"latency": 1e300}, ValueError, "latency"),  # was OverflowError
+    ("vsenvs/IBVS3D-v1", {"control_period": 1e-300}, ValueError, "control_period"),
+    ("vsenvs/PBVSArm-v1", {"fovy_deg": 2.5}, ValueError, "fovy_deg"),  # RuntimeError at reset
 ]
 
 
 #: Cases the fuzz suite (tests/test_fuzz.py) found: numpy's, Gymnasium's or no message before.
 FUZZ_FOUND = [
-    ("vsenvs/IBVS3D-v0", {"intrinsics_error": ((0.1, 0.1), (0.1,))}, ValueError, "intrinsics"),
-    ("vsenvs/PBVSArm-v0", {"intrinsics_error": [[0.1], 0.1]}, ValueError, "intrinsics_error"),
-    ("vsenvs/PBVSArm-v0", {"image_size": (1280, 1024.5)}, ValueError, "image_size"),
+    ("vsenvs/IBVS3D-v1", {"intrinsics_error": ((0.1, 0.1), (0.1,))}, ValueError, "intrinsics"),
+    ("vsenvs/PBVSArm-v1", {"intrinsics_error": [[0.1], 0.1]}, ValueError, "intrinsics_error"),
+    ("vsenvs/PBVSArm-v1", {"image_size": (1280, 1024.5)}, ValueError, "image_size"),
     # MuJoCo's "inertia must satisfy A + B >= C" for the marker object, 3.5e9 m across:
     (
-        "vsenvs/IBVS3D-v0",
+        "vsenvs/IBVS3D-v1",
         {"target_features": [[0, 0, 1], [0, 0, 18], [0, 3.5e9, 1]]},
         ValueError,
         "target_features",
@@ -79,7 +79,7 @@ def test_nonsense_kwargs_are_refused_at_construction_by_name(env_id, kwargs, err
 
 @pytest.fixture(scope="module")
 def cable_env():
-    env = gym.make("vsenvs/CableRobot-v0")
+    env = gym.make("vsenvs/CableRobot-v1")
     yield env
     env.close()
 
@@ -118,7 +118,7 @@ def test_project_leaves_inside_values_bit_identical_and_clips_the_rest():
 
 def test_ibvs_features_of_a_far_target_stay_in_their_box():
     """A target 40 m away gave features of 37.8 outside the declared Box(+-10)."""
-    env = gym.make("vsenvs/IBVS3D-v0", robot="ideal", initial_translation=(0.0, 0.0, 40.0))
+    env = gym.make("vsenvs/IBVS3D-v1", robot="ideal", initial_translation=(0.0, 0.0, 40.0))
     observation, _ = env.reset(seed=0)
     assert env.observation_space.contains(observation)
     assert np.abs(observation["features"]).max() == pytest.approx(10.0)
@@ -164,7 +164,7 @@ def test_human_rendering_with_a_display_syncs_a_passive_viewer(monkeypatch):
 
     monkeypatch.setenv("DISPLAY", ":99")
     monkeypatch.setattr(mujoco.viewer, "launch_passive", launch_passive)
-    env = gym.make("vsenvs/CableRobot-v0", render_mode="human")
+    env = gym.make("vsenvs/CableRobot-v1", render_mode="human")
     assert "human" in env.metadata["render_modes"]
     env.reset(seed=0)
     env.step(np.zeros(3, np.float32))
@@ -193,11 +193,11 @@ def test_async_vector_env_works_after_the_parent_rendered():
     done = _run(
         """
         import gymnasium as gym, numpy as np, vsenvs
-        env = gym.make("vsenvs/IBVS3D-v0", robot="ideal", sensor="rgbd", render_mode="rgb_array")
+        env = gym.make("vsenvs/IBVS3D-v1", robot="ideal", sensor="rgbd", render_mode="rgb_array")
         env.reset(seed=0)
         assert env.render().std() > 0
         envs = gym.make_vec(
-            "vsenvs/IBVS3D-v0", 2, vectorization_mode="async", robot="ideal", sensor="rgbd"
+            "vsenvs/IBVS3D-v1", 2, vectorization_mode="async", robot="ideal", sensor="rgbd"
         )
         observation, _ = envs.reset(seed=0)
         envs.step(np.zeros((2, 6), np.float32))
@@ -212,8 +212,8 @@ def test_async_vector_env_works_after_the_parent_rendered():
 
 #: Starts the kwargs make impossible, found by the fuzz suite: a RuntimeError before.
 IMPOSSIBLE_STARTS = [
-    ("vsenvs/IBVS2DArm-v0", {"hand_eye": (3.0, 7.0, 3.0, 0.09, 0.27, 0.09)}, 0, "hand_eye"),
-    ("vsenvs/PBVSArmTracking-v0", {"board_square": 0.08}, 1734595, "board_square"),
+    ("vsenvs/IBVS2DArm-v1", {"hand_eye": (3.0, 7.0, 3.0, 0.09, 0.27, 0.09)}, 0, "hand_eye"),
+    ("vsenvs/PBVSArmTracking-v1", {"board_square": 0.08}, 1734595, "board_square"),
 ]
 
 
@@ -227,7 +227,7 @@ def test_a_start_the_kwargs_make_impossible_is_named_at_reset(env_id, kwargs, se
 def test_a_servo_call_of_a_picosecond_moves_the_arm_by_next_to_nothing():
     """With servo ticks, ``ceil(duration / servo_dt - 1e-9)`` was 0 ticks: a
     ZeroDivisionError."""
-    env = gym.make("vsenvs/PBVSArm-v0").unwrapped
+    env = gym.make("vsenvs/PBVSArm-v1").unwrapped
     env.reset(seed=0)
     before = env.arm.site_pose("flange")
     env.arm.servo(np.array([0.1, 0.0, 0.0, 0.0, 0.0, 0.0]), 1e-12, "flange")

@@ -23,8 +23,8 @@ import vsenvs
 from benchmarks.agents import MODELS
 from vsenvs import agents, sb3zip
 
-CABLE = "vsenvs/CableRobot-v0"
-GOAL = "vsenvs/IBVS3DGoal-v0"
+CABLE = "vsenvs/CableRobot-v1"
+GOAL = "vsenvs/IBVS3DGoal-v1"
 NAME = "user-agent.zip"
 SHIPPED = sorted(
     (env_id, algo, path)
@@ -106,10 +106,10 @@ def test_a_goal_agents_dict_space_is_read_entry_by_entry_from_its_repr():
 
 def test_a_space_mismatch_names_both_spaces():
     agent = sb3zip.read(_cable_zip(), name=NAME)
-    env = gym.make("vsenvs/PBVSArm-v0")
+    env = gym.make("vsenvs/PBVSArm-v1")
     message = rf"{NAME}: its observation space Box\(\(3,\), float32\) is not the one of .*PBVSArm"
     with pytest.raises(sb3zip.AgentFileError, match=message):
-        sb3zip.check_spaces(agent, "vsenvs/PBVSArm-v0", env)
+        sb3zip.check_spaces(agent, "vsenvs/PBVSArm-v1", env)
 
 
 def test_a_decompression_bomb_is_refused_by_its_declared_and_its_actual_size():

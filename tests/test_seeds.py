@@ -10,7 +10,7 @@ from benchmarks import seeds
 
 def test_every_seed_record_belongs_to_a_shipped_agent_and_seed_zero_comes_first():
     runs = seeds.seed_records("ppo")
-    assert set(runs) >= {"vsenvs/CableRobot-v0", "vsenvs/PBVSArm-v0"}
+    assert set(runs) >= {"vsenvs/CableRobot-v1", "vsenvs/PBVSArm-v1"}
     for env_id, records in runs.items():
         assert [r["seed"] for r in records] == list(range(len(records))), env_id
         assert all(0 <= r["successes"] <= r["episodes"] for r in records)

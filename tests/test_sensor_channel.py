@@ -62,14 +62,14 @@ def test_latency_of_k_periods_shifts_the_observations_by_k_steps(env_id, k):
 
 def test_latency_must_be_whole_periods_and_non_negative():
     with pytest.raises(ValueError, match="latency"):
-        gym.make("vsenvs/CableRobot-v0", latency=0.05)
+        gym.make("vsenvs/CableRobot-v1", latency=0.05)
     with pytest.raises(ValueError, match="latency"):
-        gym.make("vsenvs/CableRobot-v0", latency=-0.1)
+        gym.make("vsenvs/CableRobot-v1", latency=-0.1)
     with pytest.raises(TypeError, match="latency"):
-        gym.make("vsenvs/CableRobot-v0", latency="0.1")
+        gym.make("vsenvs/CableRobot-v1", latency="0.1")
 
 
-@pytest.mark.parametrize("env_id", ["vsenvs/PBVSArm-v0", "vsenvs/CableRobot-v0"])
+@pytest.mark.parametrize("env_id", ["vsenvs/PBVSArm-v1", "vsenvs/CableRobot-v1"])
 def test_dropout_holds_the_last_measurement_and_ends_after_max_lost_frames(env_id):
     env = gym.make(env_id, dropout=0.6, max_lost_frames=2)
     for seed in range(6):
@@ -89,7 +89,7 @@ def test_dropout_holds_the_last_measurement_and_ends_after_max_lost_frames(env_i
 
 @pytest.mark.parametrize("dropout", [0.0, 0.3])
 def test_dropout_loses_frames_at_its_rate(dropout):
-    env = gym.make("vsenvs/CableRobot-v0", dropout=dropout, max_lost_frames=10**6)
+    env = gym.make("vsenvs/CableRobot-v1", dropout=dropout, max_lost_frames=10**6)
     env.reset(seed=0)
     n = 1000
     lost = [not env.step(np.zeros(3, np.float32))[4]["target_visible"] for _ in range(n)]
@@ -97,7 +97,7 @@ def test_dropout_loses_frames_at_its_rate(dropout):
 
 
 def test_dropout_on_ibvs_loses_the_whole_frame():
-    env = gym.make("vsenvs/IBVS3D-v0", robot="ideal", dropout=0.5, max_lost_frames=10**6)
+    env = gym.make("vsenvs/IBVS3D-v1", robot="ideal", dropout=0.5, max_lost_frames=10**6)
     env.reset(seed=0)
     seen = []
     for _ in range(200):
@@ -111,7 +111,7 @@ def test_dropout_on_ibvs_loses_the_whole_frame():
 @pytest.mark.parametrize("value", [1.0, -0.1, np.nan])
 def test_bad_dropout_raises_naming_it(value):
     with pytest.raises(ValueError, match="dropout"):
-        gym.make("vsenvs/IBVS3D-v0", dropout=value)
+        gym.make("vsenvs/IBVS3D-v1", dropout=value)
 
 
 def test_channel_first_latency_steps_repeat_the_first_measurement():
@@ -141,9 +141,9 @@ def test_intrinsics_error_maps_points_as_project_then_back_project():
 @pytest.mark.parametrize(
     ("env_id", "kwargs"),
     [
-        ("vsenvs/PBVSArm-v0", {"noise_px": 0.0}),
-        ("vsenvs/IBVS3D-v0", {"depth_noise": 0.0, "robot": "ideal"}),
-        ("vsenvs/IBVS2DArm-v0", {"noise_px": 0.0}),
+        ("vsenvs/PBVSArm-v1", {"noise_px": 0.0}),
+        ("vsenvs/IBVS3D-v1", {"depth_noise": 0.0, "robot": "ideal"}),
+        ("vsenvs/IBVS2DArm-v1", {"noise_px": 0.0}),
     ],
 )
 def test_intrinsics_error_biases_the_measurement_and_bad_values_raise(env_id, kwargs):
@@ -160,7 +160,7 @@ def test_intrinsics_error_biases_the_measurement_and_bad_values_raise(env_id, kw
 
 
 def test_ibvs_command_above_the_velocity_limits_is_saturated():
-    env = gym.make("vsenvs/IBVS3D-v0", robot="ideal")
+    env = gym.make("vsenvs/IBVS3D-v1", robot="ideal")
     observation, _ = env.reset(seed=0)
     v_max, w_max = observation["velocity_limits"]
     scale = env.unwrapped.action_scale
@@ -172,7 +172,7 @@ def test_ibvs_command_above_the_velocity_limits_is_saturated():
 
 
 def test_ibvs_on_the_iiwa_is_saturated_above_its_jacobian_limits():
-    env = gym.make("vsenvs/IBVS3D-v0", robot="iiwa7")
+    env = gym.make("vsenvs/IBVS3D-v1", robot="iiwa7")
     env.reset(seed=0)
     _, _, _, _, info = env.step(np.ones(6, np.float32))
     assert info["saturated"]
@@ -180,7 +180,7 @@ def test_ibvs_on_the_iiwa_is_saturated_above_its_jacobian_limits():
 
 
 def test_cable_motor_at_top_speed_is_saturated():
-    env = gym.make("vsenvs/CableRobot-v0")
+    env = gym.make("vsenvs/CableRobot-v1")
     env.reset(seed=0)
     assert not env.step(np.array([0.2, -0.1, 0.0], np.float32))[4]["saturated"]
     assert env.step(np.array([1.0, 0.0, 0.0], np.float32))[4]["saturated"]
@@ -190,7 +190,7 @@ def test_pbvs_servo_slowing_the_joints_is_saturated():
     """One corner of the action box: at a third of the joint speed limits from the start,
     far beyond them 0.02 rad from the wrist singularity (joint 5 at 0 aligns joints 4 and 6),
     where the servo slows the joints and reports it. The arm is put there directly."""
-    env = gym.make("vsenvs/PBVSArm-v0", max_lost_frames=10**6)
+    env = gym.make("vsenvs/PBVSArm-v1", max_lost_frames=10**6)
     arm = env.unwrapped.arm
     for wrist, saturated in ((None, False), (0.02, True)):
         env.reset(seed=0)

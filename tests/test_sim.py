@@ -199,7 +199,7 @@ def test_a_child_forked_after_rendering_drops_inherited_renderers_and_refuses_to
 RENDER = """
 import multiprocessing, gymnasium as gym, vsenvs
 
-env = gym.make("vsenvs/CableRobot-v0", render_mode="rgb_array")
+env = gym.make("vsenvs/CableRobot-v1", render_mode="rgb_array")
 env.reset(seed=0)
 assert env.render().ndim == 3
 assert multiprocessing.get_start_method(allow_none=True) is None  # rendering chose none
@@ -209,7 +209,7 @@ env.close()
 UNGUARDED = (
     RENDER
     + """
-vec = gym.make_vec("vsenvs/CableRobot-v0", 2, vectorization_mode="async")
+vec = gym.make_vec("vsenvs/CableRobot-v1", 2, vectorization_mode="async")
 print(vec.reset(seed=0)[0].shape)
 vec.close()
 """
@@ -219,7 +219,7 @@ vec.close()
 GUARDED = "if __name__ == '__main__':\n" + "\n".join(f"    {line}" for line in RENDER.split("\n"))
 GUARDED += """
     vec = gym.make_vec(
-        "vsenvs/CableRobot-v0", 2, vectorization_mode="async",
+        "vsenvs/CableRobot-v1", 2, vectorization_mode="async",
         vector_kwargs={"context": "forkserver"}, render_mode="rgb_array",
     )
     vec.reset(seed=0)

@@ -14,9 +14,9 @@ STEPS = 6
 #: Settings that make every kind of draw happen within the few steps: random hand-eye poses
 #: and cable plants (context), random cable points (start), frequent board displacements.
 DRAWN = {
-    "vsenvs/PBVSArm-v0": {"hand_eye": "random"},
-    "vsenvs/PBVSArmTracking-v0": {"displacement_rate": 3.0},
-    "vsenvs/CableRobot-v0": {"motors": "random", "pulley_radii": "random", "p_start": "random"},
+    "vsenvs/PBVSArm-v1": {"hand_eye": "random"},
+    "vsenvs/PBVSArmTracking-v1": {"displacement_rate": 3.0},
+    "vsenvs/CableRobot-v1": {"motors": "random", "pulley_radii": "random", "p_start": "random"},
 }
 
 
@@ -65,11 +65,11 @@ def test_sensor_settings_change_neither_start_nor_disturbances(env_id):
 
 def test_different_seeds_draw_different_starts_and_the_same_seed_the_same():
     a, b = (
-        _true_path("vsenvs/CableRobot-v0", 1, p_start="random"),
-        _true_path("vsenvs/CableRobot-v0", 2, p_start="random"),
+        _true_path("vsenvs/CableRobot-v1", 1, p_start="random"),
+        _true_path("vsenvs/CableRobot-v1", 2, p_start="random"),
     )
     assert not np.array_equal(a[0], b[0])
-    again = _true_path("vsenvs/CableRobot-v0", 1, p_start="random")
+    again = _true_path("vsenvs/CableRobot-v1", 1, p_start="random")
     assert all(np.array_equal(x, y) for x, y in zip(a, again, strict=True))
 
 

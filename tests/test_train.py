@@ -14,6 +14,7 @@ import vsenvs
 from benchmarks import train
 from benchmarks.agents import MODELS
 from vsenvs import agents
+from vsenvs.catalog import DECLARATIONS
 
 #: The agents shipped in benchmarks/models/ (env id, algo): every zip its manifest lists.
 SHIPPED = sorted(
@@ -30,13 +31,13 @@ PPO_SMOKE = ["n_envs:1", "n_steps:128", "batch_size:64"]
 #: Few-hundred-step runs: two small rollouts (PPO); SAC + HER and TQC update after 200 steps
 #: (HER samples goals from finished episodes, 100 steps in training).
 SMOKE = [
-    ("vsenvs/CableRobot-v0", "ppo", 256, PPO_SMOKE),
-    ("vsenvs/PBVSArmTracking-v0", "ppo", 256, PPO_SMOKE),
-    ("vsenvs/IBVS3DTracking-v0", "ppo", 256, PPO_SMOKE),
-    ("vsenvs/IBVS3D-v0", "ppo", 256, PPO_SMOKE),
-    ("vsenvs/PBVSArm-v0", "ppo", 256, PPO_SMOKE),
-    ("vsenvs/IBVS3DGoal-v0", "sac", 300, ["learning_starts:200", "batch_size:32"]),
-    ("vsenvs/CableRobot-v0", "tqc", 300, ["learning_starts:200", "batch_size:32"]),
+    ("vsenvs/CableRobot-v1", "ppo", 256, PPO_SMOKE),
+    ("vsenvs/PBVSArmTracking-v1", "ppo", 256, PPO_SMOKE),
+    ("vsenvs/IBVS3DTracking-v1", "ppo", 256, PPO_SMOKE),
+    ("vsenvs/IBVS3D-v1", "ppo", 256, PPO_SMOKE),
+    ("vsenvs/PBVSArm-v1", "ppo", 256, PPO_SMOKE),
+    ("vsenvs/IBVS3DGoal-v1", "sac", 300, ["learning_starts:200", "batch_size:32"]),
+    ("vsenvs/CableRobot-v1", "tqc", 300, ["learning_starts:200", "batch_size:32"]),
 ]
 
 
@@ -68,7 +69,7 @@ def test_short_training_run_saves_a_model_that_reloads_and_acts(
 
 def test_train_rejects_an_env_without_hyperparameters():
     with pytest.raises(ValueError, match="no ppo hyperparameters"):
-        train.main(["--env", "vsenvs/IBVS3DGoal-v0", "--algo", "ppo"])
+        train.main(["--env", "vsenvs/IBVS3DGoal-v1", "--algo", "ppo"])
 
 
 class _Trained(Exception):
@@ -80,24 +81,24 @@ def _no_training(*args, **kwargs):
 
 
 def test_train_writes_to_a_scratch_folder_unless_shipping(monkeypatch, tmp_path):
-    out = train._parser().parse_args(["--env", "vsenvs/CableRobot-v0", "--algo", "ppo"]).out
+    out = train._parser().parse_args(["--env", "vsenvs/CableRobot-v1", "--algo", "ppo"]).out
     assert out == train.SCRATCH and MODELS.resolve() not in out.resolve().parents
     with pytest.raises(SystemExit):  # --out and --ship exclude each other
         train._parser().parse_args(["--ship", "--out", str(tmp_path)])
     # Shipping refuses to replace a shipped agent, before training; --force goes on to train.
     monkeypatch.setattr(train.subprocess, "run", _no_training)
-    ship = ["--env", "vsenvs/CableRobot-v0", "--algo", "ppo", "--ship"]
+    ship = ["--env", "vsenvs/CableRobot-v1", "--algo", "ppo", "--ship"]
     with pytest.raises(FileExistsError, match="pass --force"):
         train.main(ship)
     with pytest.raises(_Trained):
         train.main([*ship, "--force"])
     with pytest.raises(_Trained):  # an agent not shipped yet
-        train.main(["--env", "vsenvs/CableRobot-v0", "--algo", "tqc", "--ship"])
+        train.main(["--env", "vsenvs/CableRobot-v1", "--algo", "tqc", "--ship"])
     assert "--ship" not in train._reproducible([*ship, "--force", "--out", "x"])
 
 
 def test_train_refuses_observation_normalization_outside_the_policy():
-    argv = ["--env", "vsenvs/CableRobot-v0", "--algo", "ppo", "--hyperparams", "normalize:True"]
+    argv = ["--env", "vsenvs/CableRobot-v1", "--algo", "ppo", "--hyperparams", "normalize:True"]
     with pytest.raises(ValueError, match="norm_obs=False"):
         train.main(argv)
 
@@ -121,7 +122,7 @@ def test_write_manifest_option_rewrites_the_manifest(monkeypatch, tmp_path, caps
 
 
 def test_failure_penalty_charges_failures_only():
-    env = train.FailurePenalty(gym.make("vsenvs/CableRobot-v0"), penalty=7.0)
+    env = train.FailurePenalty(gym.make("vsenvs/CableRobot-v1"), penalty=7.0)
     env.reset(seed=0)
     # Winding every cable at full speed asks for lengths that need a slack cable.
     for _ in range(20):
@@ -131,7 +132,7 @@ def test_failure_penalty_charges_failures_only():
     assert terminated and not info["is_success"]
     assert reward == pytest.approx(-np.linalg.norm(info["error_true"]) - 1.0 - 7.0)
     with pytest.raises(ValueError, match="penalty"):
-        train.FailurePenalty(gym.make("vsenvs/CableRobot-v0"), penalty=-1.0)
+        train.FailurePenalty(gym.make("vsenvs/CableRobot-v1"), penalty=-1.0)
 
 
 class _Scripted(gym.Env):
@@ -194,10 +195,10 @@ def test_same_success_rate_passes_one_rate_and_fails_a_broken_agent():
 
 
 def test_every_task_ships_a_ppo_and_the_regulation_tasks_a_sac_agent():
-    # IBVS2DArm-v0 demonstrates the composable core: its classical law is the reference.
-    tasks = {env for env in vsenvs.ENV_IDS if not env.endswith("Goal-v0")} - {"vsenvs/IBVS2DArm-v0"}
+    # IBVS2DArm-v1 demonstrates the composable core: its classical law is the reference.
+    tasks = {d.id for d in DECLARATIONS.values() if d.kind != "goal" and d.train_kwargs}
     assert {env for env, algo in SHIPPED if algo == "ppo"} == tasks
     assert {env for env, algo in SHIPPED if algo == "sac"} >= {
-        "vsenvs/CableRobot-v0",
-        "vsenvs/PBVSArm-v0",
+        "vsenvs/CableRobot-v1",
+        "vsenvs/PBVSArm-v1",
     }

@@ -10,7 +10,7 @@ from vsenvs.wrappers import ActionLatency
 
 
 def test_latency_wrapper_applies_each_action_one_step_late():
-    env = ActionLatency(gym.make("vsenvs/IBVS3D-v0", robot="ideal"), steps=1)
+    env = ActionLatency(gym.make("vsenvs/IBVS3D-v1", robot="ideal"), steps=1)
     env.reset(seed=0)
     applied = []
     inner = env.env.unwrapped

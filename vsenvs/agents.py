@@ -18,7 +18,7 @@ does not import this module.
   ``torch.load(weights_only=True)``, SB3's default. A zip loaded so is for acting: its
   learning rate is 0 and its training state empty (as ``rl_zoo3.enjoy`` loads agents).
 
-Agents of a goal variant (``...Goal-v0``, trained with HER) load only with ``env=``, as SB3
+Agents of a goal variant (``...Goal-v1``, trained with HER) load only with ``env=``, as SB3
 requires for a ``HerReplayBuffer``: every loader here takes the environment.
 """
 
@@ -176,7 +176,7 @@ class ManifestError(ValueError):
 
 def zoo_name(env_id: str) -> str:
     """``env_id`` as rl-baselines3-zoo names its folders and zips (``huggingface_sb3``'s
-    ``EnvironmentName``: ``"vsenvs/CableRobot-v0"`` → ``"vsenvs-CableRobot-v0"``)."""
+    ``EnvironmentName``: ``"vsenvs/CableRobot-v1"`` → ``"vsenvs-CableRobot-v1"``)."""
     return env_id.replace("/", "-")
 
 

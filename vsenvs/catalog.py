@@ -139,7 +139,7 @@ _MFPT = "controllers:PBVSMFPT.from_env"
 _GRADIENT = PolicySpec("controllers:PBVSGradient.from_env", {"rho": 0.4})
 _PBVS_SUMMARY = "UR10e, eye-in-hand camera at an *unknown* hand-eye pose, checkerboard + PnP"
 declare(
-    id="vsenvs/PBVSArm-v0",
+    id="vsenvs/PBVSArm-v1",
     entry_point="vsenvs.envs.pbvs_arm:PBVSArmEnv",
     max_episode_steps=1000,
     paper="000",
@@ -163,7 +163,7 @@ declare(
     speed=(({"sensor": "keypoints"}, True), ({"sensor": "image", "image_size": (640, 480)}, False)),
 )
 declare(
-    id="vsenvs/PBVSArmTracking-v0",
+    id="vsenvs/PBVSArmTracking-v1",
     entry_point="vsenvs.envs.pbvs_arm:PBVSArmTrackingEnv",
     max_episode_steps=2000,
     paper="000",
@@ -180,7 +180,7 @@ declare(
 
 # -- paper 001: model-free cable robot control -------------------------------------------------
 declare(
-    id="vsenvs/CableRobot-v0",
+    id="vsenvs/CableRobot-v1",
     entry_point="vsenvs.envs.cable_robot:CableRobotEnv",
     max_episode_steps=1000,
     paper="001",
@@ -230,7 +230,7 @@ _IBVS_SUMMARY = (
 )
 _IDEAL = {"robot": "ideal", "sensor": "points"}
 declare(
-    id="vsenvs/IBVS3D-v0",
+    id="vsenvs/IBVS3D-v1",
     entry_point="vsenvs.envs.ibvs3d:IBVS3DEnv",
     max_episode_steps=800,
     paper="002",
@@ -255,7 +255,7 @@ declare(
     ),
 )
 declare(
-    id="vsenvs/IBVS3DTracking-v0",
+    id="vsenvs/IBVS3DTracking-v1",
     entry_point="vsenvs.envs.ibvs3d:IBVS3DTrackingEnv",
     max_episode_steps=960,
     paper="002",
@@ -272,7 +272,7 @@ declare(
 
 # -- classical 2-D IBVS on the rig of paper 000 -------------------------------------------------
 declare(
-    id="vsenvs/IBVS2DArm-v0",
+    id="vsenvs/IBVS2DArm-v1",
     entry_point="vsenvs.envs.ibvs2d_arm:IBVS2DArmEnv",
     max_episode_steps=500,
     paper="",
@@ -302,7 +302,7 @@ declare(
 
 # -- goal-conditioned variants (vsenvs/goal.py), for SB3's HER ---------------------------------
 declare(
-    id="vsenvs/PBVSArmGoal-v0",
+    id="vsenvs/PBVSArmGoal-v1",
     entry_point="vsenvs.goal:PBVSArmGoalEnv",
     max_episode_steps=1000,
     paper="000",
@@ -311,10 +311,10 @@ declare(
     noise_off={"noise_px": 0.0},
     train_kwargs={"sensor": "keypoints"},
     quick=True,
-    task_of="vsenvs/PBVSArm-v0",
+    task_of="vsenvs/PBVSArm-v1",
 )
 declare(
-    id="vsenvs/IBVS3DGoal-v0",
+    id="vsenvs/IBVS3DGoal-v1",
     entry_point="vsenvs.goal:IBVS3DGoalEnv",
     max_episode_steps=800,
     paper="002",
@@ -323,7 +323,7 @@ declare(
     noise_off={"depth_noise": 0.0, "robot": "ideal"},
     train_kwargs=_IDEAL,
     quick=True,
-    task_of="vsenvs/IBVS3D-v0",
+    task_of="vsenvs/IBVS3D-v1",
 )
 
 

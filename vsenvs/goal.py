@@ -6,7 +6,7 @@ goals: a ``Dict`` observation ``observation`` / ``achieved_goal`` / ``desired_go
 vectorised ``compute_reward(achieved_goal, desired_goal, info)`` that equals the step reward,
 with ``compute_terminated`` / ``compute_truncated`` beside it (Gymnasium-Robotics' ``GoalEnv``
 interface). :class:`GoalConditioned` adds them to a task; the variants register as
-``vsenvs/PBVSArmGoal-v0`` and ``vsenvs/IBVS3DGoal-v0``.
+``vsenvs/PBVSArmGoal-v1`` and ``vsenvs/IBVS3DGoal-v1``.
 
 The goals are what the sensor measures (the policy sees nothing privileged), so the reward is
 the negative *measured* error; success, termination and everything in ``info`` are the base
@@ -136,6 +136,9 @@ class IBVS3DGoalEnv(GoalConditioned, IBVS3DEnv):
 
     ## Version History
 
+    * v1: each reset's seed spawns one random stream per consumer (start, context, noise,
+      dropout, disturbance: docs/architecture.md), so seeded episodes differ from v0's;
+      dynamics, rewards, spaces and kwargs are unchanged.
     * v0: initial version.
     """
 
@@ -195,6 +198,9 @@ class PBVSArmGoalEnv(GoalConditioned, PBVSArmEnv):
 
     ## Version History
 
+    * v1: each reset's seed spawns one random stream per consumer (start, context, noise,
+      dropout, disturbance: docs/architecture.md), so seeded episodes differ from v0's;
+      dynamics, rewards, spaces and kwargs are unchanged.
     * v0: initial version.
     """
 

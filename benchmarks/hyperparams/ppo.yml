@@ -6,7 +6,7 @@
 # the Scaled*Policy classes (vsenvs/agents.py) scale them inside the policy, so the shipped
 # zip is the whole policy. Evaluation uses the registered defaults (train.py's EVAL_KWARGS).
 
-vsenvs/CableRobot-v0:
+vsenvs/CableRobot-v1:
   n_timesteps: !!float 2e5
   policy: 'vsenvs.agents.ScaledPPOPolicy'
   env_kwargs:
@@ -29,7 +29,7 @@ vsenvs/CableRobot-v0:
   clip_range: 0.2
   policy_kwargs: "dict(observation_scale=10.0, log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
 
-vsenvs/IBVS3D-v0: &ibvs3d
+vsenvs/IBVS3D-v1: &ibvs3d
   n_timesteps: !!float 1e6
   policy: 'vsenvs.agents.ScaledPPOPolicy'
   env_kwargs:
@@ -54,7 +54,7 @@ vsenvs/IBVS3D-v0: &ibvs3d
   clip_range: 0.2
   policy_kwargs: "dict(observation_scale=10.0, log_std_init=-1.0, net_arch=dict(pi=[128, 128], vf=[128, 128]))"
 
-vsenvs/PBVSArm-v0: &pbvs
+vsenvs/PBVSArm-v1: &pbvs
   n_timesteps: !!float 1.5e5
   policy: 'vsenvs.agents.ScaledPPOPolicy'
   env_kwargs:
@@ -78,14 +78,14 @@ vsenvs/PBVSArm-v0: &pbvs
 
 # The tracking variants: the regulation entries, with the moving target of each paper's
 # tracking experiment (PBVS: a new board displacement whenever the tolerance is met).
-vsenvs/PBVSArmTracking-v0:
+vsenvs/PBVSArmTracking-v1:
   <<: *pbvs
   n_timesteps: !!float 3e5
   env_kwargs:
     sensor: 'keypoints'
     max_episode_steps: 400
 
-vsenvs/IBVS3DTracking-v0:
+vsenvs/IBVS3DTracking-v1:
   <<: *ibvs3d
   n_timesteps: !!float 4e5
   env_kwargs:

@@ -1,5 +1,5 @@
 # SAC for the vsenvs IDs (rl-baselines3-zoo format; `python -m benchmarks train --algo sac`).
-# The goal variants (vsenvs/*Goal-v0, vsenvs/goal.py) train with HER: their reward is
+# The goal variants (vsenvs/*Goal-v1, vsenvs/goal.py) train with HER: their reward is
 # compute_reward of the goals, so they take no FailurePenalty; the 3-D IBVS goal variant trains
 # without the visibility check instead (nothing ends its episodes early but success).
 # Training conditions as in ppo.yml; evaluation uses the registered defaults. The cable, PBVS
@@ -8,7 +8,7 @@
 # compute_reward). With the default exploration and the raw reward, 40k steps of SAC hovered
 # 4 cm from the cable target (leaving the region near it costs the penalty).
 
-vsenvs/CableRobot-v0:
+vsenvs/CableRobot-v1:
   n_timesteps: !!float 1.5e5
   policy: 'vsenvs.agents.ScaledSACPolicy'
   env_kwargs:
@@ -34,7 +34,7 @@ vsenvs/CableRobot-v0:
   use_sde: True
   policy_kwargs: "dict(observation_scale=10.0, log_std_init=-3, net_arch=[64, 64])"
 
-vsenvs/IBVS3D-v0:
+vsenvs/IBVS3D-v1:
   n_timesteps: !!float 5e4
   policy: 'vsenvs.agents.ScaledSACPolicy'
   env_kwargs:
@@ -56,7 +56,7 @@ vsenvs/IBVS3D-v0:
   gradient_steps: 1
   policy_kwargs: "dict(observation_scale=10.0, net_arch=[128, 128])"
 
-vsenvs/IBVS3DGoal-v0:
+vsenvs/IBVS3DGoal-v1:
   n_timesteps: !!float 1.5e5
   policy: 'vsenvs.agents.ScaledSACPolicy'
   env_kwargs:
@@ -80,7 +80,7 @@ vsenvs/IBVS3DGoal-v0:
   use_sde: True
   policy_kwargs: "dict(observation_scale=10.0, log_std_init=-3, net_arch=[128, 128])"
 
-vsenvs/PBVSArm-v0:
+vsenvs/PBVSArm-v1:
   n_timesteps: !!float 1.5e5
   policy: 'vsenvs.agents.ScaledSACPolicy'
   env_kwargs:
@@ -105,7 +105,7 @@ vsenvs/PBVSArm-v0:
   use_sde: True
   policy_kwargs: "dict(observation_scale=10.0, log_std_init=-3, net_arch=[64, 64])"
 
-vsenvs/PBVSArmGoal-v0:
+vsenvs/PBVSArmGoal-v1:
   n_timesteps: !!float 5e4
   policy: 'vsenvs.agents.ScaledSACPolicy'
   env_kwargs:

@@ -1,10 +1,10 @@
 # TQC (sb3-contrib) for the vsenvs IDs (rl-baselines3-zoo format; `python -m benchmarks train --algo tqc`).
-# The goal variants (vsenvs/*Goal-v0, vsenvs/goal.py) train with HER: their reward is
+# The goal variants (vsenvs/*Goal-v1, vsenvs/goal.py) train with HER: their reward is
 # compute_reward of the goals, so they take no FailurePenalty; the 3-D IBVS goal variant trains
 # without the visibility check instead (nothing ends its episodes early but success).
 # Training conditions as in ppo.yml; evaluation uses the registered defaults.
 
-vsenvs/CableRobot-v0:
+vsenvs/CableRobot-v1:
   n_timesteps: !!float 5e4
   policy: 'vsenvs.agents.ScaledTQCPolicy'
   env_kwargs:
@@ -26,7 +26,7 @@ vsenvs/CableRobot-v0:
   gradient_steps: 1
   policy_kwargs: "dict(observation_scale=10.0, net_arch=[64, 64], n_critics=2)"
 
-vsenvs/IBVS3D-v0:
+vsenvs/IBVS3D-v1:
   n_timesteps: !!float 5e4
   policy: 'vsenvs.agents.ScaledTQCPolicy'
   env_kwargs:
@@ -48,7 +48,7 @@ vsenvs/IBVS3D-v0:
   gradient_steps: 1
   policy_kwargs: "dict(observation_scale=10.0, net_arch=[128, 128], n_critics=2)"
 
-vsenvs/IBVS3DGoal-v0:
+vsenvs/IBVS3DGoal-v1:
   n_timesteps: !!float 5e4
   policy: 'vsenvs.agents.ScaledTQCPolicy'
   env_kwargs:
@@ -70,7 +70,7 @@ vsenvs/IBVS3DGoal-v0:
   gradient_steps: 1
   policy_kwargs: "dict(observation_scale=10.0, net_arch=[128, 128], n_critics=2)"
 
-vsenvs/PBVSArm-v0:
+vsenvs/PBVSArm-v1:
   n_timesteps: !!float 5e4
   policy: 'vsenvs.agents.ScaledTQCPolicy'
   env_kwargs:
@@ -91,7 +91,7 @@ vsenvs/PBVSArm-v0:
   gradient_steps: 1
   policy_kwargs: "dict(observation_scale=10.0, net_arch=[64, 64], n_critics=2)"
 
-vsenvs/PBVSArmGoal-v0:
+vsenvs/PBVSArmGoal-v1:
   n_timesteps: !!float 5e4
   policy: 'vsenvs.agents.ScaledTQCPolicy'
   env_kwargs:

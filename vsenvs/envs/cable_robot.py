@@ -1,4 +1,4 @@
-"""``vsenvs/CableRobot-v0``: the three-cable robot of paper 001, a red ball, an RGB-D sensor."""
+"""``vsenvs/CableRobot-v1``: the three-cable robot of paper 001, a red ball, an RGB-D sensor."""
 
 from __future__ import annotations
 
@@ -161,6 +161,9 @@ class CableRobotEnv(ServoEnv):
 
     ## Version History
 
+    * v1: each reset's seed spawns one random stream per consumer (start, context, noise,
+      dropout, disturbance: docs/architecture.md), so seeded episodes differ from v0's;
+      dynamics, rewards, spaces and kwargs are unchanged.
     * v0: initial version.
     """
 

@@ -1,4 +1,4 @@
-"""``vsenvs/IBVS2DArm-v0``: classical 2-D image-based visual servoing on the rig of paper 000.
+"""``vsenvs/IBVS2DArm-v1``: classical 2-D image-based visual servoing on the rig of paper 000.
 
 The composition the other environments are made of, with nothing new but the task: the
 UR10e of ``PBVSArm`` with a *calibrated* hand-eye pose, servoed at its camera; the same
@@ -104,6 +104,9 @@ class IBVS2DArmEnv(BoardArmEnv):
 
     ## Version History
 
+    * v1: each reset's seed spawns one random stream per consumer (start, context, noise,
+      dropout, disturbance: docs/architecture.md), so seeded episodes differ from v0's;
+      dynamics, rewards, spaces and kwargs are unchanged.
     * v0: initial version.
     """
 

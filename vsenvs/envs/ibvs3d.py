@@ -169,6 +169,9 @@ class IBVS3DEnv(ServoEnv):
 
     ## Version History
 
+    * v1: each reset's seed spawns one random stream per consumer (start, context, noise,
+      dropout, disturbance: docs/architecture.md), so seeded episodes differ from v0's;
+      dynamics, rewards, spaces and kwargs are unchanged.
     * v0: initial version.
     """
 
@@ -386,6 +389,9 @@ class IBVS3DTrackingEnv(IBVS3DEnv):
 
     ## Version History
 
+    * v1: each reset's seed spawns one random stream per consumer (start, context, noise,
+      dropout, disturbance: docs/architecture.md), so seeded episodes differ from v0's;
+      dynamics, rewards, spaces and kwargs are unchanged.
     * v0: initial version.
     """
 

@@ -1,4 +1,4 @@
-"""PBVS without hand-eye calibration (paper 000): ``vsenvs/PBVSArm-v0`` and its tracking variant.
+"""PBVS without hand-eye calibration (paper 000): ``vsenvs/PBVSArm-v1`` and its tracking variant.
 
 A UR10e carries an eye-in-hand camera at a hand-eye transform ``H = T^f_c`` the controller
 does not know, and servoes it to a recorded pose relative to a checkerboard (000 §2.2, §5).
@@ -194,6 +194,9 @@ class PBVSArmEnv(BoardArmEnv):
 
     ## Version History
 
+    * v1: each reset's seed spawns one random stream per consumer (start, context, noise,
+      dropout, disturbance: docs/architecture.md), so seeded episodes differ from v0's;
+      dynamics, rewards, spaces and kwargs are unchanged.
     * v0: initial version.
     """
 
@@ -270,7 +273,7 @@ class PBVSArmEnv(BoardArmEnv):
 class PBVSArmTrackingEnv(PBVSArmEnv):
     """## Description
 
-    ``vsenvs/PBVSArmTracking-v0``: the PBVS task of :class:`PBVSArmEnv` with a moving board
+    ``vsenvs/PBVSArmTracking-v1``: the PBVS task of :class:`PBVSArmEnv` with a moving board
     (000 §5, tracking experiment, Fig. 6). Everything not listed here is as in
     :class:`PBVSArmEnv`.
 
@@ -328,6 +331,9 @@ class PBVSArmTrackingEnv(PBVSArmEnv):
 
     ## Version History
 
+    * v1: each reset's seed spawns one random stream per consumer (start, context, noise,
+      dropout, disturbance: docs/architecture.md), so seeded episodes differ from v0's;
+      dynamics, rewards, spaces and kwargs are unchanged.
     * v0: initial version.
     """
 
