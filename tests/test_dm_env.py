@@ -8,7 +8,7 @@ import dm_env
 import gymnasium as gym
 import numpy as np
 import pytest
-from dm_control.suite.wrappers import action_scale
+from dm_control.suite.wrappers import action_noise, action_scale, pixels
 from dm_env import specs, test_utils
 from gymnasium.utils.env_checker import data_equivalence
 from test_goal import near_goal
@@ -56,23 +56,27 @@ def test_termination_has_discount_zero_and_truncation_discount_one():
 
 @pytest.mark.parametrize("env_id", ["vsenvs/CableRobot-v0", "vsenvs/IBVS3DGoal-v0"])
 def test_seeded_episodes_repeat_gymnasiums(env_id):
-    """Same seed, same actions: the TimeSteps carry Gymnasium's observations and rewards."""
+    """Same seed, same actions: the TimeSteps carry Gymnasium's observations and rewards,
+    across two episode ends (each episode ends within its 3-step time limit, so 8 actions
+    always reach two, whether an episode terminates early or is truncated)."""
     adapter = load(env_id, seed=7, max_episode_steps=3)
     env = gym.make(env_id, max_episode_steps=3)
-    actions = np.random.default_rng(0).uniform(-1, 1, (7, *env.action_space.shape))
+    rng = np.random.default_rng(0)
     gym_observation, _ = env.reset(seed=7)
     step = adapter.reset()
-    for action in actions:
+    ends = 0
+    while ends < 2:
+        action = rng.uniform(-1, 1, env.action_space.shape).astype(np.float32)
         assert data_equivalence(step.observation, gym_observation, exact=True)
         if step.last():
             gym_observation, _ = env.reset()
             step = adapter.step(action)  # resets: the action is ignored
             assert step.first()
             continue
-        gym_observation, reward, terminated, truncated, _ = env.step(action.astype(np.float32))
-        step = adapter.step(action.astype(np.float32))
+        gym_observation, reward, terminated, truncated, _ = env.step(action)
+        step = adapter.step(action)
         assert step.reward == reward and step.last() == (terminated or truncated)
-    assert step.last()  # the sequence crossed two time limits
+        ends += step.last()
     other = load(env_id, seed=8).reset().observation
     assert not data_equivalence(other, load(env_id, seed=7).reset().observation)
 
@@ -98,6 +102,46 @@ def test_dm_control_wrappers_apply():
     env.reset()
     step = env.step(np.full(3, 2.0, dtype=np.float32))
     assert step.mid() and np.isfinite(step.reward)
+
+
+def test_pixels_wrapper_renders_the_scene_camera_and_a_named_one():
+    """dm_control's pixels.Wrapper over a loaded task: its frames are the scene camera's
+    (dm_control's default camera_id=-1), at the size asked, and follow the state."""
+    adapter = load("vsenvs/CableRobot-v0", seed=0)
+    env = pixels.Wrapper(adapter, pixels_only=False, render_kwargs={"height": 48, "width": 64})
+    assert env.observation_spec()["pixels"].shape == (48, 64, 3)
+    first = env.reset().observation
+    assert set(first) == {"pixels", "state"}  # the Box observation kept beside the frame
+    scene = adapter.gym_env.unwrapped.sim.render("scene", 64, 48)
+    np.testing.assert_array_equal(first["pixels"], scene)
+    for _ in range(5):
+        last = env.step(np.ones(3, dtype=np.float32)).observation
+    assert not np.array_equal(last["pixels"], first["pixels"])  # the ball moved
+    sim = adapter.gym_env.unwrapped.sim
+    index = next(i for i in range(sim.model.ncam) if sim.model.camera(i).name != "scene")
+    by_index = adapter.physics.render(32, 40, camera_id=index)
+    by_name = adapter.physics.render(32, 40, camera_id=sim.model.camera(index).name)
+    assert by_index.shape == (32, 40, 3)
+    np.testing.assert_array_equal(by_index, by_name)
+    with pytest.raises(ValueError, match="camera_id"):
+        adapter.physics.render(camera_id=sim.model.ncam)
+    with pytest.raises(ValueError, match="height"):
+        adapter.physics.render(height=0)
+
+
+def test_action_noise_wrapper_perturbs_actions_from_the_seeded_task_random():
+    """dm_control's action_noise.Wrapper draws from ``task.random``: the same seed gives the
+    same noisy episode, and the noise changes it from the noiseless one."""
+
+    def rewards(scale: float) -> list[float]:
+        env = action_noise.Wrapper(load("vsenvs/CableRobot-v0", seed=3), scale=scale)
+        env.reset()
+        return [env.step(np.zeros(3, dtype=np.float32)).reward for _ in range(5)]
+
+    adapter = load("vsenvs/CableRobot-v0", seed=3)
+    assert adapter.task.action_spec(adapter.physics) == adapter.action_spec()
+    assert rewards(0.1) == rewards(0.1)
+    assert rewards(0.1) != rewards(0.0)
 
 
 def test_bad_input_is_refused():

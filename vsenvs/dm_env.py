@@ -10,6 +10,12 @@ value), 0.0 on termination (success, a lost target, a joint limit).
 Seeds: the first ``reset`` resets the Gymnasium environment with ``seed``, later ones continue
 its generator, so an adapter loaded with a seed repeats the episodes of
 ``env.reset(seed=seed)``, ``env.reset()``, ... of Gymnasium bit for bit.
+
+dm_control's suite wrappers reach into a task's ``physics`` and ``task``: the adapter offers
+both as far as they use them. ``physics.render(height, width, camera_id)`` renders the MuJoCo
+scene (``camera_id=-1``, dm_control's default, is the scene camera of ``render()``), so
+``pixels.Wrapper`` works; ``task.random`` (a ``RandomState`` seeded from ``seed``) and
+``task.action_spec(physics)`` serve ``action_noise.Wrapper``.
 """
 
 from __future__ import annotations
@@ -18,12 +24,14 @@ from typing import Any
 
 import dm_env
 import gymnasium as gym
+import numpy as np
 from dm_env import specs
 
 import vsenvs
 from controllers import validate
+from vsenvs.envs.base import SCENE_CAMERA
 
-__all__ = ["DmEnvAdapter", "load", "space_spec"]
+__all__ = ["DmEnvAdapter", "Physics", "Task", "load", "space_spec"]
 
 
 def load(env_id: str, seed: int | None = None, **kwargs: Any) -> DmEnvAdapter:
@@ -45,6 +53,49 @@ def space_spec(space: gym.Space, name: str) -> specs.Array | dict[str, Any]:
     raise TypeError(f"{name}: no dm_env spec for a {type(space).__name__} space (Box or Dict)")
 
 
+class Physics:
+    """The part of dm_control's ``Physics`` that its suite wrappers use: rendering.
+
+    Reads the simulation of the adapted environment (``env.unwrapped.sim``) at each call, so
+    it always shows the current state.
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        self._env = env
+
+    def render(
+        self, height: int = 240, width: int = 320, camera_id: int | str = -1, depth: bool = False
+    ) -> np.ndarray:
+        """``(height, width, 3)`` uint8 RGB (or ``(height, width)`` depth in m) of a camera.
+
+        ``camera_id``: a camera's index or name in the MuJoCo model; -1 (dm_control's default,
+        its free camera) is the environment's scene camera, the view of ``render()``.
+        """
+        sim = self._env.unwrapped.sim
+        name = camera_id
+        if not isinstance(camera_id, str):
+            index = validate.integer("camera_id", camera_id, -1, sim.model.ncam - 1)
+            name = SCENE_CAMERA if index == -1 else sim.model.camera(index).name
+        if not name:
+            raise ValueError(f"camera_id {camera_id!r}: the camera has no name to render it by")
+        height = validate.integer("height", height, 1)
+        width = validate.integer("width", width, 1)
+        return sim.render(name, width, height, depth=bool(depth))
+
+
+class Task:
+    """The part of dm_control's ``Task`` that its suite wrappers use: ``random`` (a
+    ``np.random.RandomState``, e.g. for ``action_noise.Wrapper``) and ``action_spec``."""
+
+    def __init__(self, action_spec: specs.Array | dict[str, Any], seed: int | None) -> None:
+        self._action_spec = action_spec
+        self.random = np.random.RandomState(seed)
+
+    def action_spec(self, physics: Physics) -> specs.Array | dict[str, Any]:
+        """The environment's action spec (the same for every ``physics``)."""
+        return self._action_spec
+
+
 class DmEnvAdapter(dm_env.Environment):
     """A Gymnasium environment behind the ``dm_env.Environment`` interface.
 
@@ -57,6 +108,8 @@ class DmEnvAdapter(dm_env.Environment):
         self._observation_spec = space_spec(env.observation_space, "observation")
         self._action_spec = space_spec(env.action_space, "action")
         self._needs_reset = True
+        self.physics = Physics(env)
+        self.task = Task(self._action_spec, self._seed)
 
     @property
     def gym_env(self) -> gym.Env:
