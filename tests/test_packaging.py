@@ -1,19 +1,25 @@
-"""Packaging: the built wheel's metadata and files, and the lean core importing without extras.
+"""Packaging: the built wheel's metadata and files, the sdist's files, the lean core importing
+without extras, and the hints an installed package gives where rendering cannot work.
 
-The wheel is built offline from a copy of the tree (``pip wheel --no-deps
---no-build-isolation``). Instead of a networked install into a fresh venv, the core is checked
-in a subprocess that imports from the unpacked wheel while every installed distribution
-outside the core dependencies' closure (torch, SB3, matplotlib, ...) is blocked.
+The sdist and the wheel are built offline from a copy of the tree by setuptools' build backend
+(what ``python -m build --no-isolation`` calls). Instead of a networked install into a fresh
+venv, the core is checked in a subprocess that imports from the unpacked wheel while every
+installed distribution outside the core dependencies' closure (torch, SB3, matplotlib, ...) is
+blocked. (``.ci/run`` runs tests from the unpacked sdist and the benchmark from a wheel
+installed into a clean venv.)
 """
 
 from __future__ import annotations
 
 import email.parser
 import importlib.metadata
+import importlib.util
 import json
+import os
 import shutil
 import subprocess
 import sys
+import tarfile
 import zipfile
 from pathlib import Path
 
@@ -40,21 +46,59 @@ NOT_CORE = {"torch", "stable-baselines3", "sb3-contrib", "rl-zoo3", "matplotlib"
 pytestmark = pytest.mark.slow
 
 
+_BUILD = """
+import sys
+from setuptools import build_meta
+out = sys.argv[1]  # build_meta rewrites sys.argv
+print(build_meta.build_sdist(out))
+print(build_meta.build_wheel(out))
+"""
+
+
 @pytest.fixture(scope="module")
-def wheel(tmp_path_factory) -> zipfile.ZipFile:
-    tmp = tmp_path_factory.mktemp("wheel")
+def dist(tmp_path_factory) -> tuple[Path, str]:
+    """The folder of the built sdist and wheel, and the build's output (its warnings)."""
+    tmp = tmp_path_factory.mktemp("dist")
     ignore = shutil.ignore_patterns(
         ".venv", ".git", "build", "results", "logs", "*.egg-info", "__pycache__", ".*_cache"
     )
     shutil.copytree(ROOT, tmp / "src", ignore=ignore)
-    subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation"]
-        + ["-w", str(tmp / "dist"), str(tmp / "src")],
-        check=True,
+    done = subprocess.run(
+        [sys.executable, "-c", _BUILD, str(tmp / "dist")],
+        cwd=tmp / "src",
         capture_output=True,
+        text=True,
+        timeout=300,
     )
-    (path,) = (tmp / "dist").glob("vsenvs-*.whl")
+    assert done.returncode == 0, done.stderr[-3000:]
+    return tmp / "dist", done.stdout + done.stderr
+
+
+@pytest.fixture(scope="module")
+def wheel(dist) -> zipfile.ZipFile:
+    (path,) = dist[0].glob("vsenvs-*.whl")
     return zipfile.ZipFile(path)
+
+
+def test_the_build_leaves_out_no_importable_folder(dist):
+    """setuptools warns of folders Python could import that ``packages`` misses; the data
+    folders of benchmarks/ are listed, so there is no such warning."""
+    assert "would be ignored" not in dist[1]
+
+
+def test_sdist_holds_the_tests_their_helpers_the_docs_and_the_citation(dist):
+    (path,) = dist[0].glob("vsenvs-*.tar.gz")
+    prefix = f"vsenvs-{vsenvs.__version__}/"
+    with tarfile.open(path) as archive:
+        names = {name.removeprefix(prefix) for name in archive.getnames()}
+    wanted = {"CITATION.cff", "LICENSE", "README.md", "pyproject.toml", "constraints.txt"}
+    for folder, pattern in (("tests", "*.py"), ("docs", "*.md"), ("benchmarks/models", "*")):
+        wanted |= {
+            p.relative_to(ROOT).as_posix() for p in (ROOT / folder).rglob(pattern) if p.is_file()
+        }
+    assert {"tests/conftest.py", "tests/env_contract.py", "docs/README.md"} <= wanted
+    assert wanted <= names, sorted(wanted - names)
+    assert not [name for name in names if "__pycache__" in name]
 
 
 def _metadata(wheel: zipfile.ZipFile) -> email.message.Message:
@@ -165,3 +209,4 @@ def test_core_imports_and_makes_every_env_without_the_extras(wheel, tmp_path):
     assert Path(vsenvs_file).is_relative_to(tmp_path / "site")
     assert Path(controllers_file).is_relative_to(tmp_path / "site")
     assert "torch" not in loaded and "stable_baselines3" not in loaded
+
