@@ -210,3 +210,50 @@ def test_core_imports_and_makes_every_env_without_the_extras(wheel, tmp_path):
     assert Path(controllers_file).is_relative_to(tmp_path / "site")
     assert "torch" not in loaded and "stable_baselines3" not in loaded
 
+
+_RENDER = """
+import gymnasium as gym
+env = gym.make("vsenvs/CableRobot-v0", render_mode="rgb_array")
+env.reset(seed=0)
+env.render()
+print(sorted(m for m in __import__("sys").modules if m.partition(".")[0] == "triton"))
+"""
+
+
+def _python(code: str, tmp_path: Path, **env: str) -> subprocess.CompletedProcess:
+    """``python -c code`` in a headless environment (no display, ``MUJOCO_GL`` unset)."""
+    base = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY")}
+    base.pop("WAYLAND_DISPLAY", None)
+    return subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=tmp_path,
+        env=base | {"PYTHONPATH": os.pathsep.join([str(ROOT), env.pop("PYTHONPATH", "")])} | env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+
+
+def test_rendering_after_importing_mujoco_first_headless_says_what_to_do(tmp_path):
+    """``import mujoco`` before ``import vsenvs`` leaves MuJoCo on GLFW: the first render is
+    a RuntimeError naming MUJOCO_GL=egl, not MuJoCo's bare FatalError; imported in the
+    README's order it renders."""
+    done = _python("import mujoco, vsenvs" + _RENDER, tmp_path)
+    assert done.returncode != 0
+    assert "RuntimeError" in done.stderr and "MUJOCO_GL=egl" in done.stderr, done.stderr[-2000:]
+    assert _python("import vsenvs, mujoco" + _RENDER, tmp_path).returncode == 0
+
+
+def test_an_installed_triton_is_imported_before_the_first_gl_context(tmp_path):
+    """Triton imported after Mesa's EGL has loaded its LLVM segfaults (CUDA builds of torch
+    bring Triton): the first render imports an installed Triton first."""
+    fake = tmp_path / "site" / "triton"
+    fake.mkdir(parents=True)
+    (fake / "__init__.py").write_text("")
+    code = "import vsenvs" + _RENDER
+    done = _python(code, tmp_path, PYTHONPATH=str(tmp_path / "site"))
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split("\n")[-2] == "['triton']"
+    # Without Triton installed nothing is imported (the real environment has none).
+    if importlib.util.find_spec("triton") is None:
+        assert _python(code, tmp_path).stdout.split("\n")[-2] == "[]"

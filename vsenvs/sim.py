@@ -33,8 +33,10 @@ from __future__ import annotations
 
 import contextlib
 import importlib.resources
+import importlib.util
 import multiprocessing
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -459,6 +461,7 @@ class Simulation:
             model_size = int(visual.offwidth), int(visual.offheight)
             visual.offwidth, visual.offheight = width, height
             try:
+                _prepare_gl()
                 renderer = mujoco.Renderer(self.model, height=height, width=width)
             finally:
                 visual.offwidth, visual.offheight = model_size
@@ -502,3 +505,31 @@ def _rigid(T: np.ndarray, name: str) -> np.ndarray:
 
 
 _EYE3 = np.eye(3)
+
+
+def _prepare_gl() -> None:
+    """Checks before a GL context is made, for two failures of headless Linux that MuJoCo
+    reports without a hint (README, "Headless rendering").
+
+    MuJoCo picks its GL backend from ``MUJOCO_GL`` when it is imported: ``import mujoco``
+    before ``import vsenvs`` with ``MUJOCO_GL`` unset leaves it on GLFW, which needs a display
+    ("an OpenGL platform library has not been loaded"); that is refused here with what to do.
+    Triton (installed with CUDA builds of torch) carries its own LLVM, and importing it after
+    Mesa's software rasteriser has loaded Mesa's LLVM segfaults the process; imported first,
+    both work, so an installed Triton is imported before the first context.
+    """
+    if not sys.platform.startswith("linux"):
+        return
+    from mujoco import gl_context
+
+    backend = getattr(gl_context, "GLContext", None)
+    if backend is not None and backend.__module__ == "mujoco.glfw" and not has_display():
+        raise RuntimeError(
+            "MuJoCo uses GLFW, which needs a display, and there is none: it was imported with "
+            "MUJOCO_GL unset (before vsenvs, which sets MUJOCO_GL=egl). Set MUJOCO_GL=egl in "
+            "the environment (e.g. MUJOCO_GL=egl python ..., or os.environ['MUJOCO_GL'] = 'egl' "
+            "before the first import of mujoco), or import vsenvs before mujoco"
+        )
+    if "triton" not in sys.modules and importlib.util.find_spec("triton") is not None:
+        with contextlib.suppress(ImportError):  # a Triton that cannot load cannot crash later
+            importlib.import_module("triton")
