@@ -15,5 +15,8 @@ fi
 [ -x .venv/bin/python ] || python3 -m venv .venv
 pip=(.venv/bin/python -m pip install -q -c constraints.txt)
 "${pip[@]}" --upgrade pip
-# The constraints pin torch==2.13.0, the CPU build: an unpinned torch pulls a multi-GB CUDA one.
+# torch from PyTorch's CPU index first: PyPI's Linux torch is the CUDA build (3.2 GB of nvidia-*
+# wheels and Triton). Its 2.13.0+cpu satisfies the pin torch==2.13.0, so the next step keeps it
+# and takes torch's own requirements from PyPI.
+"${pip[@]}" --no-deps --index-url https://download.pytorch.org/whl/cpu torch
 "${pip[@]}" -e ".[test]"
