@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import argparse
 import re
+from collections.abc import Callable
 
-__all__ = ["command_parser", "plain_text"]
+__all__ = ["command_parser", "integer_at_least", "plain_text", "positive_number"]
 
 
 def plain_text(doc: str) -> str:
@@ -20,3 +21,30 @@ def command_parser(command: str, doc: str) -> argparse.ArgumentParser:
         description=plain_text(doc),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+
+
+def integer_at_least(low: int) -> Callable[[str], int]:
+    """An argparse ``type``: an integer >= ``low``; anything else is an argparse error naming
+    the option (``argument --steps: must be an integer >= 1, got -5``)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = low - 1
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {low}, got {text}")
+        return value
+
+    return parse
+
+
+def positive_number(text: str) -> float:
+    """An argparse ``type``: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = 0.0
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a number > 0, got {text}")
+    return value

@@ -2,7 +2,8 @@
 
 The command list and its one-line summaries come from the modules' docstrings, read without
 importing them (so ``--help`` does not load torch or MuJoCo); the options after the command go
-to that module's ``main(argv)``.
+to that module's ``main(argv)``. A command whose extra is not installed (a core-only ``pip
+install vsenvs``) is an argparse error naming the ``pip install`` that provides it.
 """
 
 from __future__ import annotations
@@ -17,6 +18,10 @@ from pathlib import Path
 from benchmarks import plain_text
 
 FOLDER = Path(__file__).parent
+#: Packages of this distribution: a missing one is a broken install, not a missing extra.
+OWN_PACKAGES = frozenset({"benchmarks", "controllers", "vsenvs"})
+#: Top-level module -> the extra that installs it, where it is not ``bench``.
+EXTRA_OF = {"moviepy": "video", "ray": "ray", "dm_control": "dm-control"}
 
 
 def commands() -> dict[str, str]:
@@ -48,8 +53,17 @@ def main(argv: list[str]) -> int:
         sub.add_parser(name, help=text, add_help=False)
     # Only the command is parsed here: everything after it belongs to the command's own parser.
     command = parser.parse_args(argv[:1]).command
-    module = importlib.import_module(f"benchmarks.{command}")
-    return int(module.main(argv[1:]) or 0)
+    try:
+        module = importlib.import_module(f"benchmarks.{command}")
+        return int(module.main(argv[1:]) or 0)
+    except ModuleNotFoundError as error:
+        missing = (error.name or "").partition(".")[0]
+        if not missing or missing in OWN_PACKAGES:
+            raise
+        extra = EXTRA_OF.get(missing, "bench")
+        parser.error(
+            f'{command} needs {missing}, which is not installed: pip install "vsenvs[{extra}]"'
+        )
 
 
 if __name__ == "__main__":

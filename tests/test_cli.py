@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from benchmarks import __main__ as cli
-from benchmarks import compare
+from benchmarks import compare, speed, train
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -155,3 +155,110 @@ def test_zip_algorithm_reads_the_policy_class_without_unpickling(tmp_path):
     for zip_path in sorted((ROOT / "benchmarks" / "models").rglob("*.zip")):
         algo = compare.zip_algorithm(zip_path)
         assert algo in str(zip_path.relative_to(ROOT / "benchmarks" / "models")), zip_path
+
+
+_WITHOUT = """
+import importlib.abc, sys
+blocked = set(sys.argv[1].split(","))
+
+class Block(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path, target=None):
+        if name.partition(".")[0] in blocked:
+            raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+
+sys.meta_path.insert(0, Block())
+from benchmarks.__main__ import main
+sys.exit(main(sys.argv[2:]))
+"""
+
+
+def _benchmarks_without(blocked: list[str], *argv: str) -> subprocess.CompletedProcess:
+    """``python -m benchmarks argv`` with the modules ``blocked`` not installed."""
+    return subprocess.run(
+        [sys.executable, "-c", _WITHOUT, ",".join(blocked), *argv],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
+
+
+@pytest.mark.parametrize(
+    ("blocked", "argv", "extra"),
+    [
+        (["stable_baselines3", "sb3_contrib", "rl_zoo3", "torch"], ["compare", "--help"], "bench"),
+        (["rliable", "matplotlib", "yaml", "tqdm"], ["seeds"], "bench"),
+        (["moviepy"], ["cable", "--help"], None),  # cable needs no moviepy: it runs
+    ],
+)
+def test_a_command_without_its_extra_says_what_to_install(blocked, argv, extra):
+    """A core-only install: the command ends in an argparse error naming the pip install."""
+    run = _benchmarks_without(blocked, *argv)
+    if extra is None:
+        assert run.returncode == 0, run.stderr[-2000:]
+        return
+    assert run.returncode == 2, run.stderr[-2000:]
+    assert f'pip install "vsenvs[{extra}]"' in run.stderr and "Traceback" not in run.stderr
+
+
+def test_seeds_help_imports_neither_torch_nor_sb3():
+    code = (
+        "import sys, contextlib\n"
+        "from benchmarks.__main__ import main\n"
+        "with contextlib.suppress(SystemExit):\n"
+        "    main(['seeds', '--help'])\n"
+        "print(sorted({'torch', 'stable_baselines3'} & set(sys.modules)))\n"
+    )
+    run = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=60
+    )
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.splitlines()[-1] == "[]"
+
+
+@pytest.mark.parametrize(
+    ("module", "argv", "message"),
+    [
+        (speed, ["--steps", "-5"], "argument --steps: must be an integer >= 1, got -5"),
+        (speed, ["--repeats", "x"], "argument --repeats: must be an integer >= 1, got x"),
+        (speed, ["--ppo-steps", "-1"], "argument --ppo-steps: must be an integer >= 0"),
+        (speed, ["--physics-seconds", "0"], "argument --physics-seconds: must be a number > 0"),
+        (train, ["--steps", "-5"], "argument --steps: must be an integer >= 1, got -5"),
+        (train, ["--seed", "-1"], "argument --seed: must be an integer >= 0"),
+        (train, ["--final-episodes", "0"], "argument --final-episodes: must be an integer >= 1"),
+        (
+            train,
+            ["--env", "vsenvs/IBVS2DArm-v0", "--algo", "ppo"],
+            "--env: no ppo hyperparameters for 'vsenvs/IBVS2DArm-v0'",
+        ),
+        (
+            train,
+            ["--env", "vsenvs/CableRobot-v0", "--algo", "ppo", "--hyperparams", "n_steps"],
+            "--hyperparams: expected KEY:VALUE",
+        ),
+    ],
+)
+def test_bad_speed_and_train_arguments_are_argparse_errors(module, argv, message, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        module.main(argv)
+    assert exit_.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_train_records_the_steps_the_zip_holds(tmp_path):
+    """PPO trains whole rollouts: the record's steps are the model's num_timesteps."""
+    path = _zip(tmp_path / "m.zip", object, num_timesteps=2048)
+    assert train.trained_steps(path) == 2048
+
+
+def test_loading_an_agent_prints_nothing(capsys):
+    """SB3's "Wrapping the env in a DummyVecEnv." would land in compare's stdout (the table)."""
+    import gymnasium as gym
+
+    from benchmarks.agents import MODELS
+    from vsenvs import agents
+
+    env = gym.make("vsenvs/CableRobot-v0", sensor="position")
+    model = agents.load_shipped(MODELS, "vsenvs/CableRobot-v0", "ppo", env)
+    assert model.verbose == 0
+    assert capsys.readouterr().out == ""
