@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks import command_parser
-from benchmarks._evaluation import wilson_interval
-from benchmarks.agents import MODELS
 
+# benchmarks.agents.MODELS, named here without importing SB3 and torch (``seeds --help``).
+MODELS = Path(__file__).parent / "models"
 #: The final-evaluation records of the seeds that are not shipped: ``<algo>/<env>-seed<k>.json``.
 SEED_RECORDS = MODELS / "seeds"
 
@@ -38,6 +38,8 @@ def seed_records(algo: str = "ppo") -> dict[str, list[dict]]:
 def iqm_table(runs: dict[str, list[dict]], reps: int = 2000) -> str:
     """Markdown: per seed k/n (Wilson 95 %), per environment and overall the IQM (95 % CI)."""
     from rliable import library, metrics
+
+    from benchmarks._evaluation import wilson_interval
 
     envs = sorted(runs)
     n_seeds = min(len(runs[e]) for e in envs)
