@@ -40,7 +40,7 @@ import numpy as np
 from tqdm import tqdm
 
 import vsenvs  # noqa: F401  (registers the IDs)
-from benchmarks import command_parser
+from benchmarks import command_parser, integer_at_least, positive_number
 from benchmarks._provenance import provenance
 from benchmarks.pbvs import scenario_kwargs
 from controllers import PBVSMFPT, min_norm_point, omega
@@ -539,12 +539,17 @@ def _shortfall(ratio: float) -> str:
 
 def main(argv: list[str]) -> int:
     parser = command_parser("speed", __doc__)
-    parser.add_argument("--steps", type=int, default=200, help="timed steps per block, analytic")
-    parser.add_argument("--rendered-steps", type=int, default=10, help="same, rendered sensors")
-    parser.add_argument("--repeats", type=int, default=3, help="timed blocks (median)")
-    parser.add_argument("--ppo-steps", type=int, default=1024, help="PPO steps per run (0: none)")
-    parser.add_argument("--split-steps", type=int, default=200, help="PBVS closed-loop steps")
-    parser.add_argument("--physics-seconds", type=float, default=0.3, help="raw mj_step timing")
+    pos = integer_at_least(1)
+    parser.add_argument("--steps", type=pos, default=200, help="timed steps per block, analytic")
+    parser.add_argument("--rendered-steps", type=pos, default=10, help="same, rendered sensors")
+    parser.add_argument("--repeats", type=pos, default=3, help="timed blocks (median)")
+    parser.add_argument(
+        "--ppo-steps", type=integer_at_least(0), default=1024, help="PPO steps per run (0: none)"
+    )
+    parser.add_argument("--split-steps", type=pos, default=200, help="PBVS closed-loop steps")
+    parser.add_argument(
+        "--physics-seconds", type=positive_number, default=0.3, help="raw mj_step timing"
+    )
     parser.add_argument("--out", type=Path, default=Path("results"))
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)

@@ -25,11 +25,13 @@ starts, FailurePenalty); the learning curve and the final success rate are measu
 from __future__ import annotations
 
 import argparse
+import json
 import shlex
 import subprocess
 import sys
 import tempfile
 import time
+import zipfile
 from importlib.metadata import version
 from pathlib import Path
 from typing import Any
@@ -40,6 +42,7 @@ import yaml
 from tqdm import tqdm
 
 import vsenvs
+from benchmarks import integer_at_least
 from benchmarks.agents import MODELS, ship
 from vsenvs import agents
 
@@ -185,17 +188,17 @@ def main(argv: list[str]) -> int:
         parser.error("--env and --algo are required")
     entries = yaml.safe_load((HYPERPARAMS / f"{args.algo}.yml").read_text())
     if args.env not in entries or args.env not in EVAL_KWARGS:
-        raise ValueError(f"no {args.algo} hyperparameters for {args.env!r}: {sorted(entries)}")
+        parser.error(f"--env: no {args.algo} hyperparameters for {args.env!r}: {sorted(entries)}")
     steps = args.steps or int(entries[args.env]["n_timesteps"])
-    if min(steps, args.evals, args.eval_episodes, args.final_episodes) < 1:
-        raise ValueError("--steps, --evals, --eval-episodes and --final-episodes must be >= 1")
+    if any(":" not in h for h in args.hyperparams or []):
+        parser.error(f"--hyperparams: expected KEY:VALUE, got {args.hyperparams}")
     overrides = dict(h.split(":", 1) for h in args.hyperparams or [])
     if _normalizes_observations(overrides.get("normalize", entries[args.env].get("normalize"))):
-        raise ValueError("normalize must keep norm_obs=False: the zip must be the whole policy")
+        parser.error("normalize must keep norm_obs=False: the zip must be the whole policy")
     out = MODELS if args.ship else args.out
     folder = model_dir(args.env, args.algo, out)
     if args.ship and folder.exists() and not args.force:
-        raise FileExistsError(f"{folder} is a shipped agent: pass --force to replace it")
+        parser.error(f"{folder} is a shipped agent: pass --force to replace it")
     with tempfile.TemporaryDirectory(prefix="vsenvs-train-") as tmp:
         log_folder = args.log_folder or Path(tmp)
         command = zoo_command(args, steps, log_folder)
@@ -208,6 +211,7 @@ def main(argv: list[str]) -> int:
         hyperparams = yaml.load((config / "config.yml").read_text(), Loader=_ZooLoader)
         kept = run / ("best_model.zip" if args.keep == "best" else f"{config.name}.zip")
         model_bytes = kept.read_bytes()
+        trained = trained_steps(run / f"{config.name}.zip")
         curve = learning_curve(run)
     env = gym.make(args.env, **EVAL_KWARGS[args.env])
     model = agents.load_zip(model_bytes, args.algo, env)
@@ -222,7 +226,7 @@ def main(argv: list[str]) -> int:
         "eval_env_kwargs": EVAL_KWARGS[args.env],
         "hyperparameters": hyperparams,
         "seed": args.seed,
-        "training_steps": steps,
+        "training_steps": trained,
         "kept": _kept(args.keep, curve),
         "wall_time_s": round(wall_time, 1),
         "learning_curve": curve,
@@ -232,13 +236,22 @@ def main(argv: list[str]) -> int:
         | {"vsenvs": vsenvs.__version__},
     }
     folder = ship(out, record, model_bytes)
+    rounded = f" (asked {steps}: PPO trains whole rollouts)" if trained != steps else ""
     print(
-        f"{args.algo} on {args.env}: {steps} steps in {wall_time:.0f} s; "
+        f"{args.algo} on {args.env}: {trained} steps{rounded} in {wall_time:.0f} s; "
         f"final success {final['success_rate']:.0%} over {len(seeds)} episodes "
         f"(mean return {final['mean_return']:.3g}); "
         f"wrote {folder}"
     )
     return 0
+
+
+def trained_steps(zip_path: Path) -> int:
+    """The timesteps the SB3 model in ``zip_path`` was trained for (its ``num_timesteps``, read
+    from the zip's JSON): PPO trains whole rollouts of ``n_steps x n_envs``, so ``--steps 256``
+    with the yml's 4 x 512 trains 2048."""
+    with zipfile.ZipFile(zip_path) as archive:
+        return int(json.loads(archive.read("data"))["num_timesteps"])
 
 
 def _kept(keep: str, curve: list[tuple[int, float, float]]) -> dict[str, Any]:
@@ -257,8 +270,8 @@ def _parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--env", help=f"one of {sorted(EVAL_KWARGS)}")
     parser.add_argument("--algo", choices=ALGOS)
-    parser.add_argument("--steps", type=int, default=0, help="timesteps (default: the yml's)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--steps", type=integer_at_least(1), help="timesteps (default: the yml's)")
+    parser.add_argument("--seed", type=integer_at_least(0), default=0)
     where = parser.add_mutually_exclusive_group()
     where.add_argument(
         "--out", type=Path, default=SCRATCH, help=f"models folder (default: {SCRATCH})"
@@ -272,10 +285,13 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="only rewrite the manifest of benchmarks/models (SHA-256 of every file) and exit",
     )
-    parser.add_argument("--evals", type=int, default=10, help="evaluations during training")
-    parser.add_argument("--eval-episodes", type=int, default=10, help="episodes per evaluation")
+    positive = integer_at_least(1)
+    parser.add_argument("--evals", type=positive, default=10, help="evaluations during training")
     parser.add_argument(
-        "--final-episodes", type=int, default=50, help="episodes of the final evaluation"
+        "--eval-episodes", type=positive, default=10, help="episodes per evaluation"
+    )
+    parser.add_argument(
+        "--final-episodes", type=positive, default=50, help="episodes of the final evaluation"
     )
     parser.add_argument(
         "--hyperparams", nargs="+", metavar="KEY:VALUE", help="overrides, as rl_zoo3's"

@@ -58,9 +58,10 @@ def test_short_training_run_saves_a_model_that_reloads_and_acts(
     assert env.action_space.contains(action)
 
 
-def test_train_rejects_an_env_without_hyperparameters():
-    with pytest.raises(ValueError, match="no ppo hyperparameters"):
+def test_train_rejects_an_env_without_hyperparameters(capsys):
+    with pytest.raises(SystemExit) as exit_:
         train.main(["--env", "vsenvs/IBVS3DGoal-v0", "--algo", "ppo"])
+    assert exit_.value.code == 2 and "--env: no ppo hyperparameters" in capsys.readouterr().err
 
 
 class _Trained(Exception):
@@ -71,7 +72,7 @@ def _no_training(*args, **kwargs):
     raise _Trained
 
 
-def test_train_writes_to_a_scratch_folder_unless_shipping(monkeypatch, tmp_path):
+def test_train_writes_to_a_scratch_folder_unless_shipping(monkeypatch, tmp_path, capsys):
     out = train._parser().parse_args(["--env", "vsenvs/CableRobot-v0", "--algo", "ppo"]).out
     assert out == train.SCRATCH and MODELS.resolve() not in out.resolve().parents
     with pytest.raises(SystemExit):  # --out and --ship exclude each other
@@ -79,8 +80,9 @@ def test_train_writes_to_a_scratch_folder_unless_shipping(monkeypatch, tmp_path)
     # Shipping refuses to replace a shipped agent, before training; --force goes on to train.
     monkeypatch.setattr(train.subprocess, "run", _no_training)
     ship = ["--env", "vsenvs/CableRobot-v0", "--algo", "ppo", "--ship"]
-    with pytest.raises(FileExistsError, match="pass --force"):
+    with pytest.raises(SystemExit) as exit_:  # an argparse error, not a traceback
         train.main(ship)
+    assert exit_.value.code == 2 and "pass --force" in capsys.readouterr().err
     with pytest.raises(_Trained):
         train.main([*ship, "--force"])
     with pytest.raises(_Trained):  # an agent not shipped yet
@@ -88,10 +90,11 @@ def test_train_writes_to_a_scratch_folder_unless_shipping(monkeypatch, tmp_path)
     assert "--ship" not in train._reproducible([*ship, "--force", "--out", "x"])
 
 
-def test_train_refuses_observation_normalization_outside_the_policy():
+def test_train_refuses_observation_normalization_outside_the_policy(capsys):
     argv = ["--env", "vsenvs/CableRobot-v0", "--algo", "ppo", "--hyperparams", "normalize:True"]
-    with pytest.raises(ValueError, match="norm_obs=False"):
+    with pytest.raises(SystemExit) as exit_:
         train.main(argv)
+    assert exit_.value.code == 2 and "norm_obs=False" in capsys.readouterr().err
 
 
 def test_rl_zoo3_config_loads_safely():
