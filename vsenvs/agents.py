@@ -322,7 +322,8 @@ def load_zip(content: bytes, algo: str, env: gym.Env) -> Any:
     without unpickling anything from it (module docstring)."""
     with zipfile.ZipFile(io.BytesIO(content)) as archive:
         data = json.loads(archive.read("data"))
-    objects = safe_custom_objects(data, algo, env)
+    # verbose=0: SB3 would print "Wrapping the env in a DummyVecEnv." on stdout.
+    objects = safe_custom_objects(data, algo, env) | {"verbose": 0}
     return algorithm_class(algo).load(
         io.BytesIO(content), env=env, device="cpu", custom_objects=objects
     )
