@@ -92,6 +92,7 @@ def test_sdist_holds_the_tests_their_helpers_the_docs_and_the_citation(dist):
     with tarfile.open(path) as archive:
         names = {name.removeprefix(prefix) for name in archive.getnames()}
     wanted = {"CITATION.cff", "LICENSE", "README.md", "pyproject.toml", "constraints.txt"}
+    wanted |= {"setup.sh", ".ci/run"}  # README.md's commands, which test_readme.py reads
     for folder, pattern in (("tests", "*.py"), ("docs", "*.md"), ("benchmarks/models", "*")):
         wanted |= {
             p.relative_to(ROOT).as_posix() for p in (ROOT / folder).rglob(pattern) if p.is_file()
