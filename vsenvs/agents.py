@@ -340,7 +340,8 @@ def load_zip(content: bytes, algo: str, env: gym.Env, *, name: str = "zip") -> A
     if agent.algo != algo:
         raise sb3zip.AgentFileError(f"{name}: it was saved by {agent.algo.upper()}, not {algo!r}")
     sb3zip.check_spaces(agent, str(getattr(env.unwrapped.spec, "id", None) or env), env)
-    objects = safe_custom_objects(agent.data, algo, env)
+    # verbose=0: SB3 would print "Wrapping the env in a DummyVecEnv." on stdout.
+    objects = safe_custom_objects(agent.data, algo, env) | {"verbose": 0}
     try:
         return algorithm_class(algo).load(
             io.BytesIO(content), env=env, device="cpu", custom_objects=objects
