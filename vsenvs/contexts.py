@@ -15,7 +15,9 @@ from a named distribution (as CARL's contexts and RRLS's uncertainty sets do):
   plants outside the box any training set covered.
 
 Features are floats; :meth:`ContextSpace.normalise` maps them to [-1, 1] for
-``context_visible=True``.
+``context_visible=True``. A feature whose range is one point (``low == high``, e.g. a
+hand-eye interval the user closed) is fixed by every distribution and normalises to 0.
+docs/contexts.md lists the features of every task.
 """
 
 from __future__ import annotations
@@ -47,10 +49,19 @@ class Feature:
     source: str
 
     def __post_init__(self) -> None:
-        if not (np.isfinite([self.low, self.high, self.default]).all() and self.low < self.high):
-            raise ValueError(f"feature {self.name}: need finite low < high, got {self}")
+        if not (np.isfinite([self.low, self.high, self.default]).all() and self.low <= self.high):
+            raise ValueError(f"feature {self.name}: need finite low <= high, got {self}")
         if not self.low <= self.default <= self.high:
             raise ValueError(f"feature {self.name}: default {self.default} outside its range")
+
+    @classmethod
+    def around(
+        cls, name: str, unit: str, value: float, low: float, high: float, source: str
+    ) -> Feature:
+        """The feature whose default is ``value`` (an environment's kwarg) clipped into
+        ``[low, high]``: a kwarg outside the range stays what the kwarg gives with
+        ``context=None``, but no context draws or defaults to it."""
+        return cls(name, unit, float(np.clip(value, low, high)), float(low), float(high), source)
 
 
 @dataclass(frozen=True)
@@ -112,8 +123,10 @@ class ContextSpace:
         return dict(zip(self.names, values.tolist(), strict=True))
 
     def normalise(self, context: Mapping[str, float]) -> np.ndarray:
-        """The features in [-1, 1] (float32), in the order of :attr:`features`."""
-        return np.array(
-            [2.0 * (context[f.name] - f.low) / (f.high - f.low) - 1.0 for f in self.features],
-            dtype=np.float32,
-        )
+        """The features in [-1, 1] (float32), in the order of :attr:`features` (a one-point
+        range gives 0; a value outside its range, which only a kwarg can give, is clipped)."""
+        values = [
+            2.0 * (context[f.name] - f.low) / (f.high - f.low) - 1.0 if f.high > f.low else 0.0
+            for f in self.features
+        ]
+        return np.clip(np.array(values, dtype=np.float32), -1.0, 1.0)

@@ -24,7 +24,8 @@ whatever the measurement. No environment takes ``reset(options=...)``: any key i
 ``ValueError`` naming it.
 
 The kwargs every environment shares are validated here: ``control_period``, ``latency``,
-``dropout``, ``max_lost_frames``, ``render_mode``, ``render_size``. ``control_period`` lies in
+``dropout``, ``max_lost_frames``, ``render_mode``, ``render_size``, ``context`` and
+``context_visible``. ``control_period`` lies in
 [:data:`MIN_CONTROL_PERIOD`, :data:`MAX_CONTROL_PERIOD`]: the upper end bounds the physics
 ticks of one step (5000 at the 2 ms rate of the cable and iiwa plants), the lower end keeps
 every plant at one tick or more.
@@ -35,18 +36,30 @@ it is a ``ValueError`` at construction that names the modes that work headless. 
 ``metadata["render_modes"]`` lists every mode (Gymnasium's ``make`` reads it and would
 otherwise wrap "human" in its pygame ``HumanRendering``); an instance's lists the modes that
 work where it runs.
+
+**Contexts** (:mod:`vsenvs.contexts`, docs/contexts.md): a task declares the uncertain
+parameters of its plant by :meth:`ServoEnv._context_space` and applies values of them by
+:meth:`ServoEnv._apply_context`. ``context=None`` keeps what the kwargs give; a dict fixes the
+features it names (the others at their defaults, checked once at construction); a name of
+:data:`~vsenvs.contexts.DISTRIBUTIONS` draws a context at every reset from the episode's
+``context`` stream. The context is applied after the streams are spawned and before the
+task's ``_start_episode``, so for the features it has it wins over the kwarg of the same
+parameter. ``info["context"]`` (reset and every step) is what the simulation uses, read back
+by :meth:`ServoEnv._context_in_use` after the start; ``context_visible=True`` appends its
+normalised features to the observation (:meth:`ServoEnv._with_context`).
 """
 
 from __future__ import annotations
 
 from abc import abstractmethod
-from collections.abc import Callable
-from typing import Any, Protocol
+from collections.abc import Callable, Mapping
+from typing import Any, ClassVar, Protocol
 
 import gymnasium as gym
 import numpy as np
 
 from controllers import validate
+from vsenvs.contexts import DISTRIBUTIONS, ContextSpace
 from vsenvs.sensors.channel import Measurement, MeasurementChannel, Reading, Realism
 from vsenvs.sim import Simulation, has_display
 from vsenvs.streams import Streams
@@ -132,6 +145,10 @@ class ServoEnv(gym.Env):
             ``"human"`` (a viewer window; needs a display).
         render_size: ``(width, height)`` of rendered scene frames (pixels).
         frame_ok: whether a frame's ``seen`` mask counts as a detection (default: all seen).
+        context: ``None`` (the kwargs give the plant), a dict of feature values (a fixed
+            plant) or one of :data:`~vsenvs.contexts.DISTRIBUTIONS` (drawn at every reset).
+        context_visible: append the normalised context to the observation (a ``Box`` gets
+            it concatenated, a ``Dict`` a ``"context"`` key).
 
     The first six are the task's (positional only); the rest are the user's kwargs the task
     passes on. A kwarg no layer took, even one named like an internal argument (``plant``), is
@@ -158,6 +175,8 @@ class ServoEnv(gym.Env):
         max_lost_frames: int = 3,
         render_mode: str | None = None,
         render_size: tuple[int, int] = (640, 480),
+        context: Mapping[str, float] | str | None = None,
+        context_visible: bool = False,
         **unknown: Any,
     ) -> None:
         if unknown:  # a user's kwarg that no layer of the environment took
@@ -198,6 +217,26 @@ class ServoEnv(gym.Env):
         self.action_space = gym.spaces.Box(-1.0, 1.0, self.action_scale.shape, np.float32)
         self.sim, self.plant = sim, plant
         self.channel = MeasurementChannel(sensor, self.realism, frame_ok)
+        self._setup_context(context, context_visible)
+
+    def _setup_context(self, context: Any, visible: Any) -> None:
+        """Validate ``context`` and ``context_visible`` once (the template's docstring)."""
+        visible = validate.boolean("context_visible", visible)
+        #: The task's uncertainty set (:meth:`_context_space`).
+        self.context_space = self._context_space()
+        if visible and not self.context_observable:
+            raise ValueError(
+                f"{type(self).__name__} does not take context_visible=True (its docstring "
+                "says why); observe the context through a wrapper of info['context']"
+            )
+        if visible and not self.context_space.features:
+            raise ValueError(f"context_visible=True: {type(self).__name__} has no context features")
+        if isinstance(context, str):
+            validate.choice("context", context, DISTRIBUTIONS)
+        elif context is not None:
+            context = self.context_space.check(context)  # TypeError / ValueError naming it
+        self._context_spec = context
+        self.context_visible = visible
 
     #: The episode's named random streams (:mod:`vsenvs.streams`), spawned at each reset.
     streams: Streams | None = None
@@ -205,6 +244,35 @@ class ServoEnv(gym.Env):
     disturbance: Disturbance | None = None
     #: Whether the last observation met the task's tolerance (``info["is_success"]``).
     succeeded: bool = False
+    #: The episode's context as the simulation uses it (``info["context"]``), set at reset.
+    context: dict[str, float] | None = None
+    #: Whether ``context_visible=True`` is allowed (a goal variant refuses it).
+    context_observable: ClassVar[bool] = True
+    context_visible: bool = False
+    _observation_space: gym.Space | None = None
+
+    @property
+    def observation_space(self) -> gym.Space:
+        """The task's observation space, extended by the context when ``context_visible``."""
+        return self._observation_space
+
+    @observation_space.setter
+    def observation_space(self, space: gym.Space) -> None:
+        if not self.context_visible:
+            self._observation_space = space
+            return
+        k = len(self.context_space.features)
+        context = gym.spaces.Box(-1.0, 1.0, (k,), np.float32)
+        if isinstance(space, gym.spaces.Dict):
+            if "context" in space.spaces:
+                raise RuntimeError(f"{type(self).__name__}'s observation has a 'context' key")
+            self._observation_space = gym.spaces.Dict({**space.spaces, "context": context})
+        elif isinstance(space, gym.spaces.Box) and space.shape == (space.shape[0],):
+            low = np.concatenate([space.low, context.low]).astype(space.dtype)
+            high = np.concatenate([space.high, context.high]).astype(space.dtype)
+            self._observation_space = gym.spaces.Box(low, high, dtype=space.dtype)
+        else:
+            raise RuntimeError(f"context_visible needs a 1-D Box or a Dict, got {space}")
 
     # -- hooks a task implements -------------------------------------------------------------
     @abstractmethod
@@ -224,6 +292,21 @@ class ServoEnv(gym.Env):
     def _reward_and_termination(self, info: dict[str, Any]) -> tuple[float, bool]:
         """``(reward, terminated by the task)`` of the step whose ``info`` is given."""
 
+    def _context_space(self) -> ContextSpace:
+        """The task's context features, defaults from its kwargs (called once, in the
+        template's ``__init__``: a task sets what it reads before calling it). None here."""
+        return ContextSpace(())
+
+    def _apply_context(self, context: dict[str, float]) -> None:
+        """Make the plant and sensor use ``context`` (every feature of the space), at a
+        reset after the streams are spawned and before ``_start_episode``."""
+        del context
+
+    def _context_in_use(self) -> dict[str, float]:
+        """The features' values the simulation uses, read back from plant and sensor after
+        ``_start_episode`` (so a kwarg's value or draw when ``context=None``)."""
+        return {}
+
     # -- the Gymnasium API -------------------------------------------------------------------
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -238,10 +321,24 @@ class ServoEnv(gym.Env):
             raise TypeError(f"reset seed must be an int or None, got {seed!r}")
         super().reset(seed=seed)
         self.streams = Streams.spawn(self.np_random)
+        spec = self._context_spec
+        if spec is not None:
+            drawn = spec if isinstance(spec, dict) else None
+            if drawn is None:
+                drawn = self.context_space.sample(spec, self.streams.context)
+            self._apply_context(dict(drawn))
         info = {"action_clipped": False}
         merge_info(info, self._start_episode(options), "task's start")
         if self.disturbance is not None:
             merge_info(info, self.disturbance.start(self, self.streams.disturbance), "disturbance")
+        self.context = {name: float(v) for name, v in self._context_in_use().items()}
+        if tuple(self.context) != self.context_space.names:
+            raise RuntimeError(
+                f"{type(self).__name__} reads back context features {tuple(self.context)}, "
+                f"its space has {self.context_space.names}"
+            )
+        self._context_observed = self.context_space.normalise(self.context)
+        info["context"] = dict(self.context)
         initial = self._initial_measurement()
         streams = self.streams
         return self._frame(
@@ -252,7 +349,7 @@ class ServoEnv(gym.Env):
         if self.streams is None:
             raise RuntimeError(f"{type(self).__name__}.step() before the first reset()")
         normalised, clipped = self.validate_action(action)
-        info = {"action_clipped": clipped}
+        info = {"action_clipped": clipped, "context": dict(self.context)}
         merge_info(
             info, self.plant.act(normalised * self.action_scale, self.control_period), "plant"
         )
@@ -319,11 +416,19 @@ class ServoEnv(gym.Env):
         finally:
             self._frame_values = None
 
+    def _with_context(self, observation: Any) -> Any:
+        """The task's observation with the normalised context appended (``context_visible``)."""
+        if not self.context_visible:
+            return observation
+        if isinstance(observation, dict):
+            return {**observation, "context": self._context_observed}
+        return np.concatenate([observation, self._context_observed])
+
     _REQUIRED_INFO = ("is_success", "error_true", "error_measured", "saturated")
 
     def _finish(self, info: dict[str, Any], reading: Reading) -> tuple[Any, dict, Reading]:
         observation, observed = self._observe(reading)
-        observation = project(self.observation_space, observation)
+        observation = project(self.observation_space, self._with_context(observation))
         merge_info(info, observed, "task's observation")
         sensed = {"target_visible": reading.target_visible, "lost_frames": reading.lost_frames}
         merge_info(info, sensed, "sensor channel")

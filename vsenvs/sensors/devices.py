@@ -19,6 +19,7 @@ import numpy as np
 
 from controllers import validate
 from vsenvs.camera import CameraModel, transform_points
+from vsenvs.camera import intrinsics_error as relative_errors
 from vsenvs.sensors.ball import detect_ball
 from vsenvs.sensors.channel import Measurement
 from vsenvs.sensors.checkerboard import (
@@ -59,7 +60,14 @@ class CameraSensor:
     ) -> None:
         self.sim, self.name, self.camera = sim, name, camera
         self.mode = validate.choice("sensor", mode, self.MODES)
-        self.perceived = camera.perceived(intrinsics_error)
+        self.set_intrinsics_error(intrinsics_error)
+
+    def set_intrinsics_error(self, error: float | np.ndarray) -> None:
+        """Perceive through ``camera.perceived(error)`` from now on (a context's draw at a
+        reset, or the kwarg): the one place the perceived model and what is derived from it
+        change. ``intrinsics_error`` keeps the four relative errors ``(fx, fy, cx, cy)``."""
+        self.intrinsics_error = relative_errors(error)
+        self.perceived = self.camera.perceived(self.intrinsics_error)
 
 
 class BoardCamera(CameraSensor):
@@ -135,6 +143,10 @@ class PointCamera(CameraSensor):
         self.colors, self.radius, self.true_points = colors, radius, true_points
         self.depth_noise = validate.real("depth_noise", depth_noise, 0.0, 1.0, high_open=True)
         self.check_visibility = validate.boolean("check_visibility", check_visibility)
+
+    def set_intrinsics_error(self, error: float | np.ndarray) -> None:
+        """As :meth:`CameraSensor.set_intrinsics_error`, refreshing the cached ``K'^-1 K``."""
+        super().set_intrinsics_error(error)
         self._seen_as = self.camera.seen_as(self.perceived)
 
     def in_view(self, points: np.ndarray) -> np.ndarray:
