@@ -11,6 +11,11 @@ interface). :class:`GoalConditioned` adds them to a task; the variants register 
 The goals are what the sensor measures (the policy sees nothing privileged), so the reward is
 the negative *measured* error; success, termination and everything in ``info`` are the base
 task's (true error).
+
+Contexts (docs/contexts.md) work as on the task (``context=``, ``info["context"]``), but a
+goal variant refuses ``context_visible=True`` (a ``ValueError``): the goal spaces are built
+from the task's observation space, so appending the context there would make it part of the
+goals HER relabels.
 """
 
 from __future__ import annotations
@@ -37,7 +42,10 @@ class GoalConditioned:
     :meth:`goal_observation` (from the task's own observation), :meth:`goal_distance` and
     :meth:`goal_reached` (the task's success test on goals); the step reward is
     ``compute_reward`` of the observed goals, termination is the task's.
+    ``context_visible=True`` is refused (module docstring).
     """
+
+    context_observable = False
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)

@@ -18,6 +18,7 @@ import numpy as np
 
 from controllers import validate
 from controllers.geometry import exp_so3, inverse, pose, ypr_rotation
+from vsenvs.contexts import Feature
 from vsenvs.envs.base import SCENE_CAMERA, ServoEnv
 from vsenvs.robots.arm import SerialArm, SiteServo
 from vsenvs.sampling import draw_until
@@ -59,6 +60,8 @@ _BOARD_CENTER = np.array([0.75, 0.0, 0.002])  # board centre on the table, base 
 _CAMERA_HEIGHT = 0.5  # desired camera height above the board (m)
 _VISIBLE_MARGIN = 0.05  # start poses keep every corner this fraction of the image inside
 _MAX_START_DRAWS = 200
+#: Range of the ``noise_px`` context feature (px): up to the "noise x3" condition's 0.9 px.
+NOISE_PX_RANGE = (0.0, 1.0)
 
 
 def hand_eye_transform(x: float, y: float, z: float, alpha: float, beta: float, gamma: float):
@@ -225,6 +228,34 @@ class BoardArmEnv(ServoEnv):
 
     def _draw_hand_eye(self) -> np.ndarray:
         return self._hand_eye_spec
+
+    # -- the rig's context features (docs/contexts.md) ---------------------------------------
+    def _sensor_features(self, intrinsics_range: tuple[float, float]) -> tuple[Feature, ...]:
+        """``intrinsics_error`` (relative, one for fx, fy, cx, cy) and ``noise_px`` (px),
+        defaults the kwargs'."""
+        return (
+            Feature.around(
+                "intrinsics_error",
+                "relative",
+                float(np.mean(self.board_camera.intrinsics_error)),
+                *intrinsics_range,
+                "docs/architecture.md (intrinsics error), docs/contexts.md",
+            ),
+            Feature.around(
+                "noise_px", "px", self.noise_px, *NOISE_PX_RANGE, "000 §5; docs/contexts.md"
+            ),
+        )
+
+    def _apply_context(self, context: dict[str, float]) -> None:
+        self.board_camera.set_intrinsics_error(context["intrinsics_error"])
+        self.board_camera.noise_px = self.noise_px = context["noise_px"]
+
+    def _context_in_use(self) -> dict[str, float]:
+        """The sensor's features (a (4,) ``intrinsics_error`` kwarg reads back as its mean)."""
+        return {
+            "intrinsics_error": float(np.mean(self.board_camera.intrinsics_error)),
+            "noise_px": self.board_camera.noise_px,
+        }
 
     @abstractmethod
     def _measure(self, rng: np.random.Generator) -> Measurement:

@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 
 from controllers import validate
+from vsenvs.contexts import ContextSpace, Feature
 from vsenvs.envs.base import SCENE_CAMERA, ServoEnv
 from vsenvs.robots.cable import (
     PAPER_MOTORS,
@@ -33,8 +34,13 @@ SENSOR_POSE = ((1.737, 0.286, 0.225), (0.45, 0.30, 0.30))
 SENSOR = "sensor"
 #: 640x480 at the vertical field of view of a PrimeSense Carmine (45 deg; 57.8 deg across).
 SENSOR_SIZE, SENSOR_FOVY = (640, 480), 45.0
-#: Range of uniformly drawn pulley radii for ``pulley_radii="random"`` (m).
+#: Range of uniformly drawn pulley radii for ``pulley_radii="random"`` (m), also the range
+#: of the radius context features: the intervals CableMFPT's defaults assume (docs/paper001.md).
 RADIUS_RANGE = (0.008, 0.012)
+#: Range of the ``position_noise`` context feature (m): up to the "noise x3" condition's 3 mm.
+POSITION_NOISE_RANGE = (0.0, 0.003)
+#: The pulley-radius context features of motors A, B, C.
+RADIUS_FEATURES = ("pulley_radius_A", "pulley_radius_B", "pulley_radius_C")
 #: ``camera_pose``: coordinate bound (m; the rig is under 1 m across) and the least distance of
 #: the look-at point (m), also the least sine of the view direction's angle from the vertical.
 CAMERA_POSE_BOUND, MIN_LOOK_DISTANCE = 10.0, 1e-3
@@ -142,6 +148,8 @@ class CableRobotEnv(ServoEnv):
     | ``latency`` | ``0.0`` | measurement age (s), whole control periods |
     | ``dropout`` | ``0.0`` | probability that a frame is lost |
     | ``render_mode``, ``render_size`` | ``None, (640, 480)`` | scene camera mode, (width, height) |
+    | ``context`` | ``None`` | None, a dict or a distribution: the features win over their kwargs |
+    | ``context_visible`` | ``False`` | append the context to the observation (docs/contexts.md) |
 
     Fixed ``p_start`` and ``p_ref`` outside the valid region raise at construction (with
     ``motors="random"``: at the reset that draws the motors). ``camera_pose`` coordinates lie
@@ -226,6 +234,8 @@ class CableRobotEnv(ServoEnv):
             camera.position_noise,
             camera.pose,
         )
+        self.ball_camera = camera
+        self._context_radii: np.ndarray | None = None  # a context's radii (m)
         super().__init__(sim, self.plant, camera, np.full(3, scale), control_period, **kwargs)
         # |e| is bounded by the workspace (under 1 m across); 2 m leaves room for sensor noise.
         self.observation_space = gym.spaces.Box(-2.0, 2.0, shape=(3,), dtype=np.float32)
@@ -234,13 +244,48 @@ class CableRobotEnv(ServoEnv):
     def _ball(self) -> tuple[np.ndarray, float]:
         return self.plant.ball_position, self.plant.ball_radius
 
+    # -- the context (docs/contexts.md) ----------------------------------------------------------
+    def _context_space(self) -> ContextSpace:
+        """The pulley radii in ``RADIUS_RANGE`` (defaults the kwarg's, clipped; 10 mm for
+        ``"random"``) and the ``"position"`` sensor's noise."""
+        radii = np.full(3, np.mean(RADIUS_RANGE)) if isinstance(self._radii, str) else self._radii
+        source = "001 §5; docs/paper001.md §2.1"
+        return ContextSpace(
+            (
+                *(
+                    Feature.around(name, "m", r, *RADIUS_RANGE, source)
+                    for name, r in zip(RADIUS_FEATURES, radii, strict=True)
+                ),
+                Feature.around(
+                    "position_noise",
+                    "m",
+                    self.position_noise,
+                    *POSITION_NOISE_RANGE,
+                    "001 Section 6; docs/contexts.md",
+                ),
+            )
+        )
+
+    def _apply_context(self, context: dict[str, float]) -> None:
+        self._context_radii = np.array([context[name] for name in RADIUS_FEATURES])
+        self.ball_camera.position_noise = self.position_noise = context["position_noise"]
+
+    def _context_in_use(self) -> dict[str, float]:
+        radii = dict(zip(RADIUS_FEATURES, map(float, self.plant.radii), strict=True))
+        return {**radii, "position_noise": self.ball_camera.position_noise}
+
     # -- the task ------------------------------------------------------------------------------
     def _start_episode(self, options: dict[str, Any] | None) -> dict[str, Any]:
         del options
         rng = self.streams.context
         motors = random_motors(rng) if isinstance(self._motors, str) else self._motors
         self.plant.set_motors(motors)
-        radii = rng.uniform(*RADIUS_RANGE, 3) if isinstance(self._radii, str) else self._radii
+        if self._context_radii is not None:  # a context wins over the pulley_radii kwarg
+            radii = self._context_radii
+        elif isinstance(self._radii, str):
+            radii = rng.uniform(*RADIUS_RANGE, 3)
+        else:
+            radii = self._radii
         self.plant.radii = np.array(radii, dtype=float)
         self.p_ref = self._point(self._p_ref, "p_ref")
         self.plant.reset(self._point(self._p_start, "p_start"))

@@ -15,6 +15,7 @@ import numpy as np
 
 from controllers import validate
 from vsenvs.camera import transform_points
+from vsenvs.contexts import ContextSpace
 from vsenvs.envs.board import ACTION_SCALE, BoardArmEnv, hand_eye_transform, mounting
 from vsenvs.sensors.channel import Measurement, Reading
 
@@ -24,6 +25,8 @@ __all__ = ["IBVS2DArmEnv"]
 FEATURE_BOUND = 5.0
 #: Bound of a depth estimate (m): the arm reaches about 1.3 m.
 DEPTH_BOUND = 10.0
+#: Range of the ``intrinsics_error`` context feature (relative): the "intrinsics +5 %" condition.
+INTRINSICS_RANGE = (-0.05, 0.05)
 
 
 class IBVS2DArmEnv(BoardArmEnv):
@@ -95,6 +98,8 @@ class IBVS2DArmEnv(BoardArmEnv):
     | ``latency`` | ``0.0`` | measurement age (s), whole control periods |
     | ``dropout`` | ``0.0`` | probability that a frame is lost |
     | ``render_mode``, ``render_size`` | ``None, (640, 480)`` | scene camera mode, (width, height) |
+    | ``context`` | ``None`` | None, a dict or a distribution: the features win over their kwargs |
+    | ``context_visible`` | ``False`` | append the context to the observation (docs/contexts.md) |
 
     With ``intrinsics_error`` the image is made with the true camera and normalised (and PnP
     solved) with the perturbed one; the target is what that perception reports at the goal
@@ -124,8 +129,7 @@ class IBVS2DArmEnv(BoardArmEnv):
         self.n_points = n = self.board.cols * self.board.rows
         self.pixel_error_bound = 2.0 * FEATURE_BOUND * max(self.camera.fx, self.camera.fy)
         self._goal_pixels = self._pixels(self.T_cstar_o)
-        goal = self._features(self._goal_pixels, self.T_cstar_o)
-        self.target, self.target_depths = goal[: 2 * n], goal[2 * n :]
+        self._teach()
         bound = np.full(2 * n, FEATURE_BOUND, np.float32)
         self.observation_space = gym.spaces.Dict(
             {
@@ -134,6 +138,20 @@ class IBVS2DArmEnv(BoardArmEnv):
                 "depths": gym.spaces.Box(0.0, DEPTH_BOUND, (n,), np.float32),
             }
         )
+
+    def _teach(self) -> None:
+        """The target and its depths: what the perception reports at the goal (teach by
+        showing), again whenever a context changes the perceived camera model."""
+        goal = self._features(self._goal_pixels, self.T_cstar_o)
+        self.target, self.target_depths = goal[: 2 * self.n_points], goal[2 * self.n_points :]
+
+    # -- the context (docs/contexts.md) ----------------------------------------------------------
+    def _context_space(self) -> ContextSpace:
+        return ContextSpace(self._sensor_features(INTRINSICS_RANGE))
+
+    def _apply_context(self, context: dict[str, float]) -> None:
+        super()._apply_context(context)
+        self._teach()
 
     # -- the task ------------------------------------------------------------------------------
     def _measure(self, rng: np.random.Generator) -> Measurement:

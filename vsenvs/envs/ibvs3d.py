@@ -19,6 +19,7 @@ import numpy as np
 from controllers import validate
 from controllers.geometry import exp_so3, inverse, norm, pose, principal_axes
 from vsenvs.camera import CameraModel, transform_points
+from vsenvs.contexts import ContextSpace, Feature
 from vsenvs.envs.base import SCENE_CAMERA, ServoEnv
 from vsenvs.envs.target_motion import ScriptedObjectMotion
 from vsenvs.robots.camera_devices import (
@@ -57,6 +58,9 @@ FEATURE_BOUND = 10.0  # m: bound of the feature observation (the scene is about 
 #: Upper bound of ``max_linear_speed`` (m/s) and ``max_angular_speed`` (rad/s): far above the
 #: iiwa's Cartesian reach at ``q_dot_M`` and above any useful ideal-device speed for a 1 m scene.
 MAX_SPEED = 10.0
+#: Ranges of the context features ``depth_noise`` (relative, up to the "noise x3" condition's
+#: 0.03) and ``intrinsics_error`` (relative).
+DEPTH_NOISE_RANGE, INTRINSICS_RANGE = (0.0, 0.03), (-0.03, 0.03)
 
 
 class IBVS3DEnv(ServoEnv):
@@ -134,6 +138,8 @@ class IBVS3DEnv(ServoEnv):
     | ``latency`` | ``0.0`` | measurement age (s), whole control periods |
     | ``dropout`` | ``0.0`` | probability that a frame is lost |
     | ``render_mode``, ``render_size`` | ``None, (640, 480)`` | scene camera mode, (width, height) |
+    | ``context`` | ``None`` | None, a dict or a distribution: the features win over their kwargs |
+    | ``context_visible`` | ``False`` | append the context to the observation (docs/contexts.md) |
 
     A frame with fewer than ``min_visible_points`` points seen (or dropped) is lost; the
     episode ends after more than ``max_lost_frames`` lost frames in a row (0: at once). The
@@ -280,6 +286,40 @@ class IBVS3DEnv(ServoEnv):
         self._world_points = transform_points(self._object_pose, self.target_features)
         self.sim.set_mocap_pose(OBJECT, self._object_pose)
         self.sim.kinematics()
+
+    # -- the context (docs/contexts.md) ----------------------------------------------------------
+    def _context_space(self) -> ContextSpace:
+        """The sensor's ``depth_noise`` and ``intrinsics_error``, defaults the kwargs'."""
+        error = float(np.mean(self.point_camera.intrinsics_error))
+        return ContextSpace(
+            (
+                Feature.around(
+                    "depth_noise",
+                    "relative",
+                    self.depth_noise,
+                    *DEPTH_NOISE_RANGE,
+                    "docs/paper002.md §3.4",
+                ),
+                Feature.around(
+                    "intrinsics_error",
+                    "relative",
+                    error,
+                    *INTRINSICS_RANGE,
+                    "docs/architecture.md (intrinsics error), docs/contexts.md",
+                ),
+            )
+        )
+
+    def _apply_context(self, context: dict[str, float]) -> None:
+        self.point_camera.depth_noise = self.depth_noise = context["depth_noise"]
+        self.point_camera.set_intrinsics_error(context["intrinsics_error"])
+
+    def _context_in_use(self) -> dict[str, float]:
+        """The sensor's features (a (4,) ``intrinsics_error`` kwarg reads back as its mean)."""
+        return {
+            "depth_noise": self.point_camera.depth_noise,
+            "intrinsics_error": float(np.mean(self.point_camera.intrinsics_error)),
+        }
 
     # -- the task ------------------------------------------------------------------------------
     def _start_episode(self, options: dict[str, Any] | None) -> dict[str, Any]:

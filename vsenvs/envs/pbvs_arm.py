@@ -25,6 +25,7 @@ from controllers.geometry import (
     pose,
     rot_xyz,
 )
+from vsenvs.contexts import ContextSpace, Feature
 from vsenvs.envs.board import (
     ACTION_SCALE,
     CAMERA,
@@ -71,6 +72,10 @@ ERROR_COORDINATES = ("log", "euler")
 _MAX_DRAWS = 200
 #: Bound of the observation ``y`` per component: |y_t| (m, beyond the arm's reach), |y_r| (rad).
 _Y_BOUND = np.array([4.0] * 3 + [np.pi] * 3, dtype=np.float32)
+#: The hand-eye context features, in the order of ``hand_eye_transform``'s arguments.
+HAND_EYE_FEATURES = tuple(f"hand_eye_{axis}" for axis in ("x", "y", "z", "alpha", "beta", "gamma"))
+#: Range of the ``intrinsics_error`` context feature (relative).
+INTRINSICS_RANGE = (-0.03, 0.03)
 
 
 class PBVSArmEnv(BoardArmEnv):
@@ -162,6 +167,8 @@ class PBVSArmEnv(BoardArmEnv):
     | ``dropout`` | ``0.0`` | probability that a frame is lost |
     | ``render_mode``, ``render_size`` | ``None, (640, 480)`` | scene camera mode, (width, height) |
     | ``error_coordinates`` | ``"log"`` | ``"log"`` (``y`` above) or ``"euler"`` (Eq. (15)) |
+    | ``context`` | ``None`` | None, a dict or a distribution: the features win over their kwargs |
+    | ``context_visible`` | ``False`` | append the context to the observation (docs/contexts.md) |
 
     ``error_coordinates="euler"`` observes the paper's Euler-angle pose difference ``y = (t_E,
     Theta(R_E))``, ``Theta`` = XYZ Euler angles ordered by axis (docs/paper000.md §1.4, variant
@@ -216,6 +223,8 @@ class PBVSArmEnv(BoardArmEnv):
         if not isinstance(vector, str):
             _warn_outside(vector, self.hand_eye_bounds)
         self.tolerance = tuple(validate.vector("tolerance", tolerance, (2,), 0.0, low_open=True))
+        self._mounting = vector  # the kwarg's pose vector or "random": the context's default
+        self._context_mounting: np.ndarray | None = None  # a context's pose vector (m, rad)
         H = vector if isinstance(vector, str) else hand_eye_transform(*vector)
         super().__init__("flange", H, ACTION_SCALE, **kwargs)
         self.tolerance = (float(self.tolerance[0]), float(self.tolerance[1]))
@@ -232,8 +241,39 @@ class PBVSArmEnv(BoardArmEnv):
         E = self.T_cstar_o @ inverse(T_c_o)
         return np.concatenate([E[:3, 3], euler_xyz(E[:3, :3])])
 
+    # -- the context (docs/contexts.md) ----------------------------------------------------------
+    def _context_space(self) -> ContextSpace:
+        """The hand-eye pose within ``hand_eye_bounds`` (the set ``PBVSMFPT.from_env`` is told),
+        default the mounting clipped into them (their centre for ``"random"``), and the rig's
+        sensor features."""
+        (a_lo, a_hi), (t_lo, t_hi) = self.hand_eye_bounds
+        lows, highs = [t_lo] * 3 + [a_lo] * 3, [t_hi] * 3 + [a_hi] * 3
+        centre = 0.5 * (np.array(lows) + np.array(highs))
+        default = centre if isinstance(self._mounting, str) else self._mounting
+        units = ("m",) * 3 + ("rad",) * 3
+        hand_eye = (
+            Feature.around(name, unit, value, lo, hi, "000 §5 Table 1; docs/paper000.md §1.2")
+            for name, unit, value, lo, hi in zip(
+                HAND_EYE_FEATURES, units, default, lows, highs, strict=True
+            )
+        )
+        return ContextSpace((*hand_eye, *self._sensor_features(INTRINSICS_RANGE)))
+
+    def _apply_context(self, context: dict[str, float]) -> None:
+        super()._apply_context(context)
+        self._context_mounting = np.array([context[name] for name in HAND_EYE_FEATURES])
+
+    def _context_in_use(self) -> dict[str, float]:
+        """The hand-eye pose read back from ``H`` (``R = R_x(gamma) R_y(beta) R_z(alpha)``)."""
+        gamma, beta, alpha = euler_xyz(self.hand_eye[:3, :3])
+        values = (*self.hand_eye[:3, 3], alpha, beta, gamma)
+        pose_vector = dict(zip(HAND_EYE_FEATURES, map(float, values), strict=True))
+        return {**pose_vector, **super()._context_in_use()}
+
     # -- the task ------------------------------------------------------------------------------
     def _draw_hand_eye(self) -> np.ndarray:
+        if self._context_mounting is not None:  # a context wins over the hand_eye kwarg
+            return hand_eye_transform(*self._context_mounting)
         if not isinstance(self._hand_eye_spec, str):
             return self._hand_eye_spec
         (a_lo, a_hi), (t_lo, t_hi) = self.hand_eye_bounds
