@@ -15,6 +15,7 @@ LAYERS = {
     "vsenvs.camera": 1,
     "vsenvs.sampling": 1,
     "vsenvs.streams": 1,
+    "vsenvs.contexts": 1,
     "vsenvs.sim": 2,
     "vsenvs.robots": 3,
     "vsenvs.sensors": 3,
