@@ -259,17 +259,33 @@ def test_cable_mfpt_converges_on_twenty_test_plants():
         assert info["is_success"] and not info["left_region"], (seed, info["context"], steps)
 
 
-def test_pbvs_mfpt_converges_on_twenty_test_hand_eye_poses():
-    """The ``"test"`` plants of PBVSArm with their intrinsics error set to zero: PnP through
-    a perturbed camera model biases the pose the loop settles at (docs/contexts.md: 7 mm at
-    1 %), beyond the 1 mm tolerance for any law that sees only the estimate."""
-    env_id = vsenvs_id("PBVSArm")
-    space = gym.make(env_id).unwrapped.context_space
-    rng = np.random.default_rng(20)
+def test_pbvs_mfpt_converges_on_twenty_test_plants():
+    """Every ``"test"`` plant of PBVSArm (hand-eye pose, intrinsics error, noise): with the goal
+    taught through the same perception (the default), the loop reaches the 1 mm tolerance
+    however the camera model is miscalibrated."""
+    env = gym.make(vsenvs_id("PBVSArm"), sensor="keypoints", context="test")
+    policy = PBVSMFPT.from_env(env, eta=6.0)
     for seed in range(20):
-        plant = {**space.sample("test", rng), "intrinsics_error": 0.0}
-        env = gym.make(env_id, sensor="keypoints", context=plant)
-        policy = PBVSMFPT.from_env(env, eta=6.0)
         info, steps = _episode(env, policy, seed)
-        assert info["is_success"], (seed, plant, steps, info["translation_error"])
-        env.close()
+        assert info["is_success"], (seed, info["context"], steps, info["translation_error"])
+
+
+def test_with_the_metric_goal_a_miscalibrated_camera_settles_at_the_pnp_bias():
+    """``goal="metric"``: the measured error at the true goal is the PnP bias of a 3 %
+    intrinsics error (about 20 mm), so MFPT stops there, outside the tolerance."""
+    env = gym.make(vsenvs_id("PBVSArm"), context={"intrinsics_error": 0.03}, goal="metric")
+    info, _ = _episode(env, PBVSMFPT.from_env(env, eta=6.0), 0)
+    assert not info["is_success"] and 0.005 < info["translation_error"] < 0.05
+
+
+def test_the_taught_goal_is_the_metric_goal_with_a_calibrated_camera():
+    """Teach by showing changes nothing without a camera-model error, and takes the goal off
+    the true one with it; an unknown goal is named."""
+    env = gym.make(vsenvs_id("PBVSArm")).unwrapped
+    env.reset(seed=0)
+    np.testing.assert_allclose(env.goal_pose, env.T_cstar_o, atol=1e-9)
+    env = gym.make(vsenvs_id("PBVSArm"), context={"intrinsics_error": 0.03}).unwrapped
+    env.reset(seed=0)
+    assert np.linalg.norm(env.goal_pose[:3, 3] - env.T_cstar_o[:3, 3]) > 0.005
+    with pytest.raises(ValueError, match="goal"):
+        gym.make(vsenvs_id("PBVSArm"), goal="learned")

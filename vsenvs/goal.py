@@ -217,13 +217,13 @@ class PBVSArmGoalEnv(GoalConditioned, PBVSArmEnv):
 
     def goal_observation(self, task_observation: np.ndarray, reading: Reading) -> dict[str, Any]:
         del task_observation
-        T_c_o = reading.value if reading.seen_once else self.T_cstar_o
+        T_c_o = reading.value if reading.seen_once else self.goal_pose
         high = self.observation_space["observation"].high
         achieved = np.clip(_pose_vector(T_c_o), -high, high).astype(np.float32)
         return {
             "observation": achieved,
             "achieved_goal": achieved.copy(),
-            "desired_goal": _pose_vector(self.T_cstar_o).astype(np.float32),
+            "desired_goal": _pose_vector(self.goal_pose).astype(np.float32),
         }
 
     def goal_distance(self, achieved: np.ndarray, desired: np.ndarray) -> np.ndarray:

@@ -41,6 +41,7 @@ from vsenvs.sensors.channel import Measurement, Reading
 __all__ = [
     "CAMERA_MOUNTS",
     "ERROR_COORDINATES",
+    "GOALS",
     "RPY_BOUNDS",
     "SCENARIOS",
     "XYZ_BOUNDS",
@@ -69,6 +70,8 @@ SCENARIOS = {
 }
 #: The error coordinates ``y`` the observation can use (docs/paper000.md §1.4).
 ERROR_COORDINATES = ("log", "euler")
+#: The goals the measured ``y`` is taken to: taught through the perception, or metric.
+GOALS = ("taught", "metric")
 _MAX_DRAWS = 200
 #: Bound of the observation ``y`` per component: |y_t| (m, beyond the arm's reach), |y_r| (rad).
 _Y_BOUND = np.array([4.0] * 3 + [np.pi] * 3, dtype=np.float32)
@@ -167,6 +170,16 @@ class PBVSArmEnv(BoardArmEnv):
     | ``dropout`` | ``0.0`` | probability that a frame is lost |
     | ``render_mode``, ``render_size`` | ``None, (640, 480)`` | scene camera mode, (width, height) |
     | ``error_coordinates`` | ``"log"`` | ``"log"`` (``y`` above) or ``"euler"`` (Eq. (15)) |
+    | ``goal`` | ``"taught"`` | the goal of the measured ``y``: ``"taught"``, ``"metric"`` (below) |
+
+    ``goal="taught"`` (the field's practice, "teach by showing"): the desired pose the
+    measured ``y`` is taken to is what the perception reports with the camera at the goal and
+    no noise (:meth:`~vsenvs.sensors.devices.BoardCamera.taught_pose`, re-taught at each reset,
+    so a context's intrinsics error is taught too), so ``y`` vanishes at the true goal however
+    the camera model is miscalibrated (it equals ``T_cstar_o`` with a calibrated camera).
+    ``"metric"`` takes it to the true ``T_cstar_o``: with ``intrinsics_error`` the measured
+    error at the true goal is then the PnP bias (about 20 mm at 3 %), which no law can servo
+    away. Success, the reward and ``error_true`` always use the true goal.
     | ``context`` | ``None`` | None, a dict or a distribution: the features win over their kwargs |
     | ``context_visible`` | ``False`` | append the context to the observation (docs/contexts.md) |
 
@@ -216,11 +229,13 @@ class PBVSArmEnv(BoardArmEnv):
         ),
         tolerance: tuple[float, float] = (0.001, 0.01),
         error_coordinates: str = "log",
+        goal: str = "taught",
         **kwargs: Any,
     ) -> None:
         self.error_coordinates = validate.choice(
             "error_coordinates", error_coordinates, ERROR_COORDINATES
         )
+        self.goal = validate.choice("goal", goal, GOALS)
         self.hand_eye_bounds = _check_bounds(hand_eye_bounds)
         vector = mounting(hand_eye)
         if not isinstance(vector, str):
@@ -232,17 +247,37 @@ class PBVSArmEnv(BoardArmEnv):
         super().__init__("flange", H, ACTION_SCALE, **kwargs)
         self.tolerance = (float(self.tolerance[0]), float(self.tolerance[1]))
         self.observation_space = gym.spaces.Box(-_Y_BOUND, _Y_BOUND, dtype=np.float32)
+        self._taught = self._teach()  # re-taught at resets
 
     def true_error(self) -> np.ndarray:
-        """``y`` of the true camera pose (docs/paper000.md §1.4)."""
-        return self._error(self.true_object_pose())
+        """``y`` of the true camera pose to the true goal (docs/paper000.md §1.4)."""
+        return self._error(self.true_object_pose(), self.T_cstar_o)
 
-    def _error(self, T_c_o: np.ndarray) -> np.ndarray:
-        """``y`` in ``error_coordinates`` of the object pose ``T_c_o`` (docs/paper000.md §1.4)."""
+    @property
+    def goal_pose(self) -> np.ndarray:
+        """The goal the measured ``y`` is taken to: ``T^{c*}_o`` as the perception reports it
+        at the goal (``goal="taught"``), or the true ``T_cstar_o`` (``"metric"``)."""
+        return self._taught if self.goal == "taught" else self.T_cstar_o
+
+    def _error(self, T_c_o: np.ndarray, T_goal: np.ndarray) -> np.ndarray:
+        """``y`` in ``error_coordinates`` of the object pose ``T_c_o`` to the goal pose
+        ``T_goal`` (docs/paper000.md §1.4)."""
         if self.error_coordinates == "log":
-            return pbvs_error(T_c_o, self.T_cstar_o)
-        E = self.T_cstar_o @ inverse(T_c_o)
+            return pbvs_error(T_c_o, T_goal)
+        E = T_goal @ inverse(T_c_o)
         return np.concatenate([E[:3, 3], euler_xyz(E[:3, :3])])
+
+    def _start_episode(self, options: dict[str, Any] | None) -> dict[str, Any]:
+        info = super()._start_episode(options)
+        self._taught = self._teach()  # this episode's camera
+        return info
+
+    def _teach(self) -> np.ndarray:
+        """The taught goal pose; a goal with the board out of view is a configuration error."""
+        taught = self.board_camera.taught_pose(self.T_cstar_o)
+        if taught is None:
+            raise ValueError("the board is not in view of the camera at the goal pose")
+        return taught
 
     # -- the context (docs/contexts.md) ----------------------------------------------------------
     def _context_space(self) -> ContextSpace:
@@ -288,10 +323,10 @@ class PBVSArmEnv(BoardArmEnv):
         return self.board_camera(rng)  # the raw measurement: the PnP pose T^c_o
 
     def _initial_measurement(self) -> np.ndarray:
-        return self.T_cstar_o  # held until the board is first detected: zero error
+        return self.goal_pose  # held until the board is first detected: zero error
 
     def _observe(self, reading: Reading) -> tuple[np.ndarray, dict[str, Any]]:
-        y = self._error(reading.value) if reading.seen_once else np.zeros(6)
+        y = self._error(reading.value, self.goal_pose) if reading.seen_once else np.zeros(6)
         y_true = self.true_error()
         t_err, r_err = norm(y_true[:3]), norm(y_true[3:])
         if self.error_coordinates == "euler":  # |t_E| as above; the rotation angle of R_E

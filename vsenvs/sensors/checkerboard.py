@@ -166,11 +166,13 @@ def keypoint_corners(
     board: Checkerboard,
     noise_px: float = 0.0,
     rng: np.random.Generator | None = None,
+    rounded: bool = True,
 ) -> np.ndarray | None:
     """Analytic corner "detection": the corners projected from the true pose ``T_c_o``.
 
     Gaussian pixel noise of standard deviation ``noise_px`` (px, drawn from ``rng``) is added,
-    then the pixels are rounded and clipped to the image, like an integer-pixel detector.
+    then the pixels are rounded (unless ``rounded=False``) and clipped to the image, like an
+    integer-pixel detector.
     Returns ``(N, 2)`` pixels in :meth:`Checkerboard.object_points` order, or None (not
     detected) when any true corner is behind the camera or outside the image.
     """
@@ -183,7 +185,8 @@ def keypoint_corners(
         return None
     if noise_px > 0:
         pixels = pixels + rng.normal(0.0, noise_px, size=pixels.shape)
-    pixels = np.rint(pixels)
+    if rounded:
+        pixels = np.rint(pixels)
     return pixels.clip(0, (camera.width - 1, camera.height - 1))
 
 

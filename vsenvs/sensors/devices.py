@@ -112,6 +112,15 @@ class BoardCamera(CameraSensor):
         T_c_o = estimate_pose(pixels, self.perceived, self.board)
         return None if T_c_o is None else (pixels, T_c_o)
 
+    def taught_pose(self, T_c_o: np.ndarray) -> np.ndarray | None:
+        """What the perception reports with the board truly at ``T_c_o`` ("teach by showing"):
+        the corners projected by the true camera, then PnP through the perceived model; None
+        if the board is not in view there. The teaching shows exact corners, so the camera
+        model's bias is taught and one frame's rounding is not (a taught pose of rounded
+        corners is up to 1.2 mrad off, beyond the 1 mrad tolerance of Table 1's scenarios)."""
+        pixels = keypoint_corners(T_c_o, self.camera, self.board, rounded=False)
+        return None if pixels is None else estimate_pose(pixels, self.perceived, self.board)
+
     def __call__(self, rng: np.random.Generator) -> Measurement:
         """The sensor's measurement: the estimated board pose ``T^c_o`` (4x4, m), one frame."""
         found = self.detect(rng)
