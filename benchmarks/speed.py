@@ -31,7 +31,6 @@ import functools
 import itertools
 import json
 import time
-from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +45,7 @@ from benchmarks._provenance import provenance
 from benchmarks.pbvs import scenario_kwargs
 from controllers import PBVSMFPT, min_norm_point, omega
 from vsenvs.catalog import DECLARATIONS
+from vsenvs.profiling import Profile, profile
 from vsenvs.sensors import devices
 
 #: (env ID, kwargs, PPO ratio measured): every declared configuration (vsenvs/catalog.py).
@@ -56,34 +56,6 @@ ROWS: tuple[tuple[str, dict[str, Any], bool], ...] = tuple(
 VECTOR_SIZES = (1, 8, 64)
 #: Sensors of the PBVS time split: keypoints, and images at 640x480.
 SENSORS = (("keypoints", (1280, 1024)), ("image", (640, 480)))
-
-
-class _Timers:
-    """Accumulated wall time of named calls, by wrapping the functions the env calls."""
-
-    def __init__(self) -> None:
-        self.total: dict[str, float] = defaultdict(float)
-        self.calls: dict[str, int] = defaultdict(int)
-        self._undo: list = []
-
-    def wrap(self, owner, name: str, label: str) -> None:
-        original = getattr(owner, name)
-
-        def timed(*args, **kwargs):
-            t0 = time.perf_counter()
-            try:
-                return original(*args, **kwargs)
-            finally:
-                self.total[label] += time.perf_counter() - t0
-                self.calls[label] += 1
-
-        setattr(owner, name, timed)
-        self._undo.append((owner, name, original))
-
-    def restore(self) -> None:
-        for owner, name, original in reversed(self._undo):
-            setattr(owner, name, original)
-        self._undo.clear()
 
 
 def raw_physics(model, seconds: float = 1.0) -> tuple[float, float]:
@@ -108,13 +80,13 @@ def raw_physics(model, seconds: float = 1.0) -> tuple[float, float]:
 
 
 def _loop(
-    env: gym.Env, policy: PBVSMFPT, steps: int, timers: _Timers
+    env: gym.Env, policy: PBVSMFPT, steps: int, parts: Profile | None = None
 ) -> tuple[float, float, list[np.ndarray]]:
     """Wall time (s) inside ``env.step`` and inside the controller over ``steps`` steps, and
-    the observations the controller saw."""
+    the observations the controller saw; ``parts``, if given, holds the steps' parts only."""
     obs, _ = env.reset(seed=0)
-    timers.total.clear()  # the reset's IK is not part of a step
-    timers.calls.clear()
+    if parts is not None:
+        parts.clear()  # the reset's IK is not part of a step
     state, wall, control, seen = None, 0.0, 0.0, []
     for k in range(steps):
         seen.append(obs)
@@ -141,19 +113,12 @@ def measure(sensor: str, size: tuple[int, int], steps: int) -> dict:
     )
     base = env.unwrapped
     policy = PBVSMFPT.from_env(env, eta=0.5)
-    timers = _Timers()
-    wall, _, _ = _loop(env, policy, steps, timers)
-    timers.wrap(base.sim, "kinematics", "physics")
-    timers.wrap(base.arm, "servo", "servo")
-    timers.wrap(base.sim, "render", "rendering")
-    timers.wrap(devices, "detect_corners", "detection")
-    timers.wrap(devices, "keypoint_corners", "keypoints")
-    timers.wrap(devices, "estimate_pose", "PnP")
-    timed_wall, control, seen = _loop(env, policy, steps, timers)
-    timers.restore()
+    wall, _, _ = _loop(env, policy, steps)
+    with profile() as parts:  # the parts' own hook (vsenvs.profiling)
+        timed_wall, control, seen = _loop(env, policy, steps, parts)
     floors = _floors(base, policy, seen)
     env.close()
-    split = dict(timers.total)
+    split = dict(parts.total)
     split["rest of step"] = (
         timed_wall
         - split.get("servo", 0.0)
@@ -165,7 +130,7 @@ def measure(sensor: str, size: tuple[int, int], steps: int) -> dict:
         "steps_per_s": steps / wall,
         "rtf": steps * base.control_period / wall,
         "split_ms": {k: 1e3 * v / steps for k, v in split.items()},
-        "updates_per_step": timers.calls["physics"] / steps,
+        "updates_per_step": parts.calls["physics"] / steps,
         "floors_ms": floors,
         "period": base.control_period,
         "model": base.sim.model,
@@ -252,13 +217,7 @@ def vector_table(rates: dict) -> list[str]:
 
 def camera_sensor(env: gym.Env) -> devices.CameraSensor | None:
     """The env's rendering camera sensor, or None when its sensor is analytic."""
-    base = env.unwrapped
-    owners = [
-        *vars(base).values(),
-        base.channel.measure,
-        getattr(base.channel.measure, "__self__", None),
-    ]
-    sensor = next((x for x in owners if isinstance(x, devices.CameraSensor)), None)
+    sensor = env.unwrapped.camera_sensor
     return sensor if sensor is not None and sensor.mode == sensor.MODES[1] else None
 
 

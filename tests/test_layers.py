@@ -16,6 +16,7 @@ LAYERS = {
     "vsenvs.sampling": 1,
     "vsenvs.streams": 1,
     "vsenvs.contexts": 1,
+    "vsenvs.profiling": 1,
     "vsenvs.sim": 2,
     "vsenvs.robots": 3,
     "vsenvs.sensors": 3,

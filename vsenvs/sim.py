@@ -44,6 +44,7 @@ import numpy as np
 
 from controllers.geometry import pose
 from vsenvs.camera import CameraModel, mj_to_cv
+from vsenvs.profiling import part
 
 __all__ = [
     "Simulation",
@@ -321,6 +322,7 @@ class Simulation:
         """Recompute every derived quantity of the current state (``mj_forward``), time fixed."""
         mujoco.mj_forward(self.model, self.data)
 
+    @part("physics")
     def kinematics(self, dt: float = 0.0) -> None:
         """Positions only (``mj_kinematics``, ``mj_comPos``, ``mj_camlight``: poses, Jacobians).
 
@@ -384,6 +386,7 @@ class Simulation:
         return _pose_of(self.model.body_pos[i], self.model.body_quat[i])
 
     # -- rendering -------------------------------------------------------------------------
+    @part("rendering")
     def render(self, camera: str, width: int, height: int, depth: bool = False) -> np.ndarray:
         """Image of camera ``camera``: ``(H, W, 3)`` uint8 RGB, or ``(H, W)`` metric depth (m).
 

@@ -61,6 +61,7 @@ import numpy as np
 from controllers import validate
 from vsenvs.contexts import DISTRIBUTIONS, ContextSpace
 from vsenvs.sensors.channel import Measurement, MeasurementChannel, Reading, Realism
+from vsenvs.sensors.devices import CameraSensor
 from vsenvs.sim import Simulation, has_display
 from vsenvs.streams import Streams
 
@@ -377,6 +378,12 @@ class ServoEnv(gym.Env):
             raise ValueError(f"action contains NaN or inf: {a}")
         clipped = np.minimum(np.maximum(a, -1.0), 1.0)
         return clipped, bool((clipped != a).any())
+
+    @property
+    def camera_sensor(self) -> CameraSensor | None:
+        """The task's camera sensor (its renders and detections are what ``python -m
+        benchmarks speed`` times against a bare render); None where the task has none."""
+        return None
 
     def render(self) -> np.ndarray | None:
         """Scene-camera frame: RGB ``(H, W, 3)`` uint8 or metric depth ``(H, W)`` (m); in

@@ -170,6 +170,10 @@ class BoardArmEnv(ServoEnv):
         self.sim.set_mocap_pose("board", self.T_world_board @ self._T_board_centre)
         self.sim.kinematics()
 
+    @property
+    def camera_sensor(self) -> BoardCamera:
+        return self.board_camera
+
     def true_object_pose(self) -> np.ndarray:
         """``T^c_o`` of the board in the (OpenCV) camera frame, from the simulator (once per
         frame: :meth:`~vsenvs.envs.base.ServoEnv._per_frame`)."""

@@ -244,6 +244,10 @@ class CableRobotEnv(ServoEnv):
         self.observation_space = gym.spaces.Box(-2.0, 2.0, shape=(3,), dtype=np.float32)
         self.p_ref = np.zeros(3)
 
+    @property
+    def camera_sensor(self) -> BallCamera:
+        return self.ball_camera
+
     def _ball(self) -> tuple[np.ndarray, float]:
         return self.plant.ball_position, self.plant.ball_radius
 

@@ -276,6 +276,10 @@ class IBVS3DEnv(ServoEnv):
         self._world_points = transform_points(self._object_pose, self.target_features)
         self._target32 = self.target_features.ravel().astype(np.float32)
 
+    @property
+    def camera_sensor(self) -> PointCamera:
+        return self.point_camera
+
     # -- named quantities (docs/paper002.md §3.1) ----------------------------------------------
     def true_features(self) -> np.ndarray:
         """``s`` (n, 3): the true points in the current camera frame (m)."""

@@ -32,6 +32,7 @@ import mujoco
 import numpy as np
 
 from controllers.geometry import exp_so3, inverse, norm, pose
+from vsenvs.profiling import part
 from vsenvs.sim import Simulation
 
 __all__ = [
@@ -210,6 +211,7 @@ class SerialArm:
         i = self._site_id(site)
         return self._body_jacobian(i, self.sim.data.site_xmat[i].reshape(3, 3))
 
+    @part("servo")
     def servo(self, twist: np.ndarray, duration: float, site: str) -> ServoReport:
         """Execute the body twist ``twist = (v, w)`` (m/s, rad/s) of ``site`` for ``duration`` s."""
         twist = np.asarray(twist, dtype=float)

@@ -44,6 +44,7 @@ import numpy as np
 
 from controllers.geometry import pose
 from vsenvs.camera import CameraModel, transform_points
+from vsenvs.profiling import part
 
 __all__ = [
     "TEXTURE_PIXELS_PER_SQUARE",
@@ -160,6 +161,7 @@ def save_texture(
         raise ValueError(f"could not write a PNG to {path}")
 
 
+@part("keypoints")
 def keypoint_corners(
     T_c_o: np.ndarray,
     camera: CameraModel,
@@ -190,6 +192,7 @@ def keypoint_corners(
     return pixels.clip(0, (camera.width - 1, camera.height - 1))
 
 
+@part("detection")
 def detect_corners(
     image: np.ndarray, board: Checkerboard, near: np.ndarray | None = None
 ) -> np.ndarray | None:
@@ -228,6 +231,7 @@ def detect_corners(
     return _match_board_order(corners.reshape(board.rows, board.cols, 2).astype(float), gray, board)
 
 
+@part("PnP")
 def estimate_pose(
     pixels: np.ndarray | None,
     camera: CameraModel,
