@@ -11,13 +11,8 @@ medians of ``--repeats`` timed blocks, beside ratios measured in the same run:
   PPO's on a trivial env with the same spaces (the learner's own cost).
 
 Then ``gym.make_vec`` (sync: N copies stepped in one process) of the training configurations,
-N = 1, 8 and 64. Then the time split of ``vsenvs/PBVSArm-v1`` in closed loop with ``PBVSMFPT``
-(MFPT-1 bounds, eta = 0.5): the same calls the env makes are timed (physics = the servo's kinematic
-updates, servo/IK = the rest of the servo, rendering, detection, keypoints, PnP, the rest of
-the step: the task's observation, true error and reward; controller: ``predict``), beside the
-floors of the three parts measured alone in the same run: one kinematic update, one call of
-the sensor's PnP solver (SQPnP; IPPE, the cheapest planar PnP, beside it) on the same corners,
-one cold min-norm point of the 512 rows of each observation of the loop.
+N = 1, 8 and 64. Then the time split of ``vsenvs/PBVSArm-v1``'s step in closed loop against
+its floors (:mod:`benchmarks.split`).
 
 Last, the issue's targets, each with the value measured here and "met" or the shortfall, and
 for a short one where its time goes.
@@ -42,10 +37,9 @@ import vsenvs  # noqa: F401  (registers the IDs)
 from benchmarks import command_parser, integer_at_least, positive_number
 from benchmarks._files import write_text
 from benchmarks._provenance import provenance
-from benchmarks.pbvs import scenario_kwargs
-from controllers import PBVSMFPT, min_norm_point, omega
+from benchmarks.learner import TrivialEnv, ppo_rate
+from benchmarks.split import SENSORS, floor_table, measure, parts, raw_physics, split_table
 from vsenvs.catalog import DECLARATIONS
-from vsenvs.profiling import Profile, profile
 from vsenvs.sensors import devices
 
 #: (env ID, kwargs, PPO ratio measured): every declared configuration (vsenvs/catalog.py).
@@ -54,113 +48,6 @@ ROWS: tuple[tuple[str, dict[str, Any], bool], ...] = tuple(
 )
 #: Copies per vector env of the training configurations (the rows with PPO).
 VECTOR_SIZES = (1, 8, 64)
-#: Sensors of the PBVS time split: keypoints, and images at 640x480.
-SENSORS = (("keypoints", (1280, 1024)), ("image", (640, 480)))
-
-
-def raw_physics(model, seconds: float = 1.0) -> tuple[float, float]:
-    """Real-time factor of ``mj_step`` and seconds per kinematic update, ~``seconds`` each."""
-    import mujoco  # after ``import vsenvs`` has chosen the headless GL backend
-
-    data = mujoco.MjData(model)
-    n, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        mujoco.mj_step(model, data, nstep=100)
-        n += 100
-    step_rtf = n * model.opt.timestep / (time.perf_counter() - t0)
-    n, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        for _ in range(100):
-            mujoco.mj_kinematics(model, data)
-            mujoco.mj_comPos(model, data)
-            mujoco.mj_camlight(model, data)
-        n += 100
-    per_tick = (time.perf_counter() - t0) / n
-    return step_rtf, per_tick
-
-
-def _loop(
-    env: gym.Env, policy: PBVSMFPT, steps: int, parts: Profile | None = None
-) -> tuple[float, float, list[np.ndarray]]:
-    """Wall time (s) inside ``env.step`` and inside the controller over ``steps`` steps, and
-    the observations the controller saw; ``parts``, if given, holds the steps' parts only."""
-    obs, _ = env.reset(seed=0)
-    if parts is not None:
-        parts.clear()  # the reset's IK is not part of a step
-    state, wall, control, seen = None, 0.0, 0.0, []
-    for k in range(steps):
-        seen.append(obs)
-        t0 = time.perf_counter()
-        action, state = policy.predict(obs, state, episode_start=np.array([k == 0]))
-        t1 = time.perf_counter()
-        obs, _, terminated, _, _ = env.step(action)
-        wall += time.perf_counter() - t1
-        control += t1 - t0
-        if terminated:  # the board was lost: the numbers would not be representative
-            raise RuntimeError(f"the loop lost the board at step {k}")
-    return wall, control, seen
-
-
-def measure(sensor: str, size: tuple[int, int], steps: int) -> dict:
-    """Throughput of ``steps`` closed-loop steps (untimed pass), then the split (timed pass)."""
-    env = gym.make(
-        "vsenvs/PBVSArm-v1",
-        sensor=sensor,
-        image_size=size,
-        terminate_on_success=False,
-        max_episode_steps=steps + 1,
-        **scenario_kwargs("MFPT-1"),
-    )
-    base = env.unwrapped
-    policy = PBVSMFPT.from_env(env, eta=0.5)
-    wall, _, _ = _loop(env, policy, steps)
-    with profile() as parts:  # the parts' own hook (vsenvs.profiling)
-        timed_wall, control, seen = _loop(env, policy, steps, parts)
-    floors = _floors(base, policy, seen)
-    env.close()
-    split = dict(parts.total)
-    split["rest of step"] = (
-        timed_wall
-        - split.get("servo", 0.0)
-        - sum(split.get(x, 0.0) for x in ("rendering", "detection", "keypoints", "PnP"))
-    )
-    split["servo/IK"] = split.pop("servo", 0.0) - split.get("physics", 0.0)
-    split["controller"] = control
-    return {
-        "steps_per_s": steps / wall,
-        "rtf": steps * base.control_period / wall,
-        "split_ms": {k: 1e3 * v / steps for k, v in split.items()},
-        "updates_per_step": parts.calls["physics"] / steps,
-        "floors_ms": floors,
-        "period": base.control_period,
-        "model": base.sim.model,
-    }
-
-
-def _floors(base: gym.Env, policy: PBVSMFPT, seen: list[np.ndarray]) -> dict[str, float]:
-    """Milliseconds of what each part of a step cannot go below: one kinematic update; one
-    call of the sensor's PnP solver (SQPnP) on the env's current corners, and of IPPE, the
-    cheapest planar PnP; one cold min-norm point of the 512 rows of each observation the
-    controller saw."""
-    import cv2
-
-    pixels = base.board_camera.corners(np.random.default_rng(0))
-    objects, K = base.board.object_points(), base.camera.K
-    rows = [omega(policy.factors, np.asarray(y, dtype=float)) for y in seen]
-    sqpnp, ippe = cv2.SOLVEPNP_SQPNP, cv2.SOLVEPNP_IPPE
-    calls_of = {  # label: (call, items per call, calls)
-        "physics": (base.sim.kinematics, 1, 200),
-        "PnP": (lambda: cv2.solvePnPGeneric(objects, pixels, K, None, flags=sqpnp), 1, 200),
-        "IPPE": (lambda: cv2.solvePnP(objects, pixels, K, None, flags=ippe), 1, 200),
-        "controller": (lambda: [min_norm_point(p) for p in rows], len(rows), 1),
-    }
-    floors = {}
-    for label, (call, items, calls) in calls_of.items():
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            call()
-        floors[label] = 1e3 * (time.perf_counter() - t0) / (items * calls)
-    return floors
 
 
 def _median_rate(run, repeats: int) -> float:
@@ -232,71 +119,6 @@ def bare_render(sensor: devices.CameraSensor, frames: int) -> tuple[int, float]:
     return frames, time.perf_counter() - t0
 
 
-class TrivialEnv(gym.Env):
-    """An env with the spaces of another and no work: PPO's cost alone on those spaces."""
-
-    def __init__(self, like: gym.Env, episode_steps: int) -> None:
-        self.observation_space, self.action_space = like.observation_space, like.action_space
-        self._obs = self.observation_space.sample()
-        self._episode_steps, self._t = episode_steps, 0
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        self._t = 0
-        return self._obs, {}
-
-    def step(self, action):
-        self._t += 1
-        return self._obs, 0.0, False, self._t >= self._episode_steps, {}
-
-
-class _Clock(gym.Wrapper):
-    """Wall time spent inside the wrapped env's ``step`` and ``reset``, and its episodes."""
-
-    def __init__(self, env: gym.Env, totals: dict[str, float]) -> None:
-        super().__init__(env)
-        self._totals = totals
-
-    def step(self, action):
-        t0 = time.perf_counter()
-        try:
-            return self.env.step(action)
-        finally:
-            self._totals["env_seconds"] += time.perf_counter() - t0
-
-    def reset(self, **kwargs):
-        t0 = time.perf_counter()
-        try:
-            return self.env.reset(**kwargs)
-        finally:
-            self._totals["env_seconds"] += time.perf_counter() - t0
-            self._totals["resets"] += 1
-
-
-def ppo_rate(make_env, steps: int) -> dict[str, float]:
-    """SB3 PPO (MLP, 2 envs, n_steps 256) training for ``steps`` steps: ``steps``, ``seconds``,
-    the ``env_seconds`` inside the envs' steps and resets, and their ``resets``."""
-    import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.logger import Logger
-
-    torch.set_num_threads(1)
-    clock = {"env_seconds": 0.0, "resets": 0}
-    venv = make_vec_env(lambda: _Clock(make_env(), clock), n_envs=2, seed=0)
-    policy = (
-        "MultiInputPolicy" if isinstance(venv.observation_space, gym.spaces.Dict) else "MlpPolicy"
-    )
-    model = PPO(policy, venv, n_steps=256, batch_size=128, n_epochs=4, seed=0, device="cpu")
-    model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3 log folder in the temp dir
-    clock.update(env_seconds=0.0, resets=0)  # the model's first reset is not training
-    t0 = time.perf_counter()
-    model.learn(total_timesteps=steps)
-    wall = time.perf_counter() - t0
-    venv.close()
-    return {"steps": steps, "seconds": wall, **clock}
-
-
 def measure_row(env_id: str, kwargs: dict, ppo: bool, args: argparse.Namespace) -> dict:
     """One row of the table: steps/s, real-time factor and the same-run ratios."""
     env = gym.make(env_id, **kwargs)
@@ -346,49 +168,6 @@ def env_table(rows: dict) -> list[str]:
             f"| {r['mj_step_rtf']:.0f}x | {render} | {ppo} |"
         )
     return lines
-
-
-def split_table(results: dict) -> list[str]:
-    """The Markdown table of the PBVS closed-loop time split (:func:`measure`)."""
-    labels = ["physics", "servo/IK", "rendering", "detection", "keypoints", "PnP"]
-    labels += ["rest of step", "controller"]
-    lines = [
-        "| sensor | steps/s | real-time factor | " + " | ".join(f"{x} (ms)" for x in labels) + " |",
-        "| --- | --- | --- | " + " | ".join("---" for _ in labels) + " |",
-    ]
-    for (sensor, size), r in results.items():
-        cells = [f"{r['split_ms'].get(x, 0.0):.3f}" for x in labels]
-        row = f"| {sensor} {size[0]}x{size[1]} | {r['steps_per_s']:.1f} | {r['rtf']:.1f}x | "
-        lines.append(row + " | ".join(cells) + " |")
-    return lines
-
-
-def floor_table(result: dict) -> list[str]:
-    """Each part of the keypoints step against its floor (:func:`_floors`), target 2x."""
-    split, floors = result["split_ms"], result["floors_ms"]
-    lines = [
-        "| part | per step (ms) | its floor (ms) | ratio (target <= 2x) |",
-        "| --- | --- | --- | --- |",
-    ]
-    for label, value, floor in _parts(result):
-        lines.append(f"| {label} | {value:.3f} | {floor:.3f} | {value / floor:.1f}x |")
-    ippe = floors["IPPE"]
-    lines.append(
-        f"| PnP against IPPE (cheapest planar PnP) | {split['PnP']:.3f} | {ippe:.3f} "
-        f"| {split['PnP'] / ippe:.1f}x |"
-    )
-    return lines
-
-
-def _parts(result: dict) -> list[tuple[str, float, float]]:
-    """``(part, ms per step, floor ms)`` of the servo, PnP (floor: its SQPnP call) and the
-    controller (floor: a cold min-norm point)."""
-    split, floors = result["split_ms"], result["floors_ms"]
-    return [
-        ("physics + servo/IK", split["physics"] + split["servo/IK"], floors["physics"]),
-        ("PnP", split["PnP"], floors["PnP"]),
-        ("controller", split["controller"], floors["controller"]),
-    ]
 
 
 def target_table(rows: dict, split: dict, step_rtf: float, period: float) -> list[str]:
@@ -447,7 +226,7 @@ def target_table(rows: dict, split: dict, step_rtf: float, period: float) -> lis
         "PnP": "Rodrigues, the pose checks and the reprojection test around the solver call",
         "controller": "predict's checks, Omega(y) and the solve, in caches the env step shared",
     }
-    for label, value, floor in _parts(keypoints):
+    for label, value, floor in parts(keypoints):
         checks.append((f"PBVS {label} / its floor", value / floor, 2.0, False, "x", reasons[label]))
     for label, r in (("PBVS", pbvs), ("cable", cable), ("IBVS3D", ibvs)):
         if "ppo_steps_per_s" in r:
