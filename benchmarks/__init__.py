@@ -6,7 +6,7 @@ import argparse
 import re
 from collections.abc import Callable
 
-__all__ = ["command_parser", "integer_at_least", "plain_text", "positive_number"]
+__all__ = ["command_parser", "integer_at_least", "plain_text", "positive_number", "seed_set"]
 
 
 def plain_text(doc: str) -> str:
@@ -48,3 +48,20 @@ def positive_number(text: str) -> float:
     if not 0 < value < float("inf"):
         raise argparse.ArgumentTypeError(f"must be a number > 0, got {text}")
     return value
+
+
+def seed_set(text: str) -> tuple[int, ...]:
+    """An argparse ``type``: ``0-9`` (inclusive) or ``0,3,5``, distinct seeds >= 0."""
+    try:
+        if re.fullmatch(r"\d+-\d+", text):
+            first, last = map(int, text.split("-"))
+            seeds = tuple(range(first, last + 1))
+        else:
+            seeds = tuple(int(s) for s in text.split(","))
+    except ValueError:
+        seeds = ()
+    if not seeds or min(seeds) < 0 or len(set(seeds)) < len(seeds):
+        raise argparse.ArgumentTypeError(
+            f"expected FIRST-LAST or S1,S2,... (distinct, >= 0): {text!r}"
+        )
+    return seeds

@@ -1,5 +1,5 @@
-"""``python -m benchmarks train --env ID --algo {sac,tqc,ppo} [--steps N] [--seed S]
-[--out DIR | --ship [--force]] [--keep {final,best}]``
+"""``python -m benchmarks train --env ID --algo {sac,tqc,ppo} [--steps N] [--seed S | --seeds 0-4]
+[--ray ADDRESS] [--out DIR | --ship [--force]] [--keep {final,best}]``
 
 Trains one SB3 agent with rl-baselines3-zoo (``python -m rl_zoo3.train``: the hyperparameter
 file ``benchmarks/hyperparams/<algo>.yml``, ``--gym-packages vsenvs``, its EvalCallback with
@@ -14,7 +14,15 @@ learning curve's PNG and a model card, and the folder's manifest.
 By default into the scratch folder ``results/models`` (``--out DIR`` elsewhere); ``--ship``
 writes into ``benchmarks/models``, and refuses to replace a shipped agent without ``--force``.
 ``--write-manifest`` only rewrites the manifest of ``benchmarks/models`` (after editing a
-model card by hand).
+model card by hand). ``--seeds 0-4`` trains one run per seed, each into ``--out``'s
+``seed<k>`` folder.
+
+``--ray ADDRESS`` runs each training as a Ray task on that cluster (``"local"`` starts one
+here) and brings its record and zip back into the models folder: vsenvs, controllers and
+benchmarks are uploaded, the worker needs the ``[bench]`` extra (rl_zoo3, SB3, torch), and
+the record and the zip's bytes come back through Ray's object store, which unpickles: use a
+cluster you trust. The zip itself is checked here (members, keys, tensors) before it is
+written, and it is never unpickled.
 
 Training runs under the conditions of the yml entry (fast sensor, shorter episodes, easier
 starts, FailurePenalty); the learning curve and the final success rate are measured under
@@ -25,13 +33,16 @@ starts, FailurePenalty); the learning curve and the final success rate are measu
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
+import os
 import shlex
 import subprocess
 import sys
 import tempfile
 import time
 import zipfile
+from collections.abc import Iterable
 from importlib.metadata import version
 from pathlib import Path
 from typing import Any
@@ -42,7 +53,8 @@ import yaml
 from tqdm import tqdm
 
 import vsenvs
-from benchmarks import integer_at_least
+from benchmarks import integer_at_least, seed_set
+from benchmarks._ray import ray_map, search_path
 from benchmarks.agents import MODELS, ship
 from vsenvs import agents
 
@@ -173,6 +185,7 @@ def _normalizes_observations(normalize: Any) -> bool:
 def main(argv: list[str]) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
+    args.seeds = args.seeds or (args.seed,)
     if args.write_manifest:
         print(f"wrote {agents.write_manifest(MODELS)}")
         return 0
@@ -187,55 +200,86 @@ def main(argv: list[str]) -> int:
     overrides = dict(h.split(":", 1) for h in args.hyperparams or [])
     if _normalizes_observations(overrides.get("normalize", entries[args.env].get("normalize"))):
         parser.error("normalize must keep norm_obs=False: the zip must be the whole policy")
+    if args.ship and len(args.seeds) > 1:
+        parser.error("--ship takes one seed (the shipped agent): train the others into --out")
     out = MODELS if args.ship else args.out
-    folder = model_dir(args.env, args.algo, out)
-    if args.ship and folder.exists() and not args.force:
-        parser.error(f"{folder} is a shipped agent: pass --force to replace it")
+    if args.ship and model_dir(args.env, args.algo, out).exists() and not args.force:
+        parser.error(f"{model_dir(args.env, args.algo, out)} is a shipped agent: pass --force")
+    if args.ray is not None and importlib.util.find_spec("ray") is None:
+        parser.error('--ray needs Ray, which is not installed: pip install "vsenvs[ray]"')
+    runs = [_one_seed(args, argv, seed, steps) for seed in args.seeds]
+    if args.ray is None:
+        done: Iterable[tuple[int, tuple[dict, bytes]]] = (
+            (n, train_run(r)) for n, r in enumerate(runs)
+        )
+    else:
+        done = ray_map(train_run, runs, args.ray)
+    for n, (record, model_bytes) in done:
+        agents.load_zip(model_bytes, args.algo, gym.make(args.env, **EVAL_KWARGS[args.env]))
+        folder = ship(out if len(runs) == 1 else out / f"seed{runs[n].seed}", record, model_bytes)
+        trained, steps_asked, final = record["training_steps"], runs[n].steps, record["final"]
+        rounded = (
+            f" (asked {steps_asked}: PPO trains whole rollouts)" if trained != steps_asked else ""
+        )
+        print(
+            f"{args.algo} on {args.env}, seed {runs[n].seed}: {trained} steps{rounded} in "
+            f"{record['wall_time_s']:.0f} s; final success {final['success_rate']:.0%} over "
+            f"{final['episodes']} episodes (mean return {final['mean_return']:.3g}); "
+            f"wrote {folder}"
+        )
+    return 0
+
+
+def _one_seed(
+    args: argparse.Namespace, argv: list[str], seed: int, steps: int
+) -> argparse.Namespace:
+    """The options of one training run: ``args`` with one seed, its steps and the command that
+    reproduces it alone."""
+    command = ["python", "-m", "benchmarks", "train", *_reproducible(argv), "--seed", str(seed)]
+    return argparse.Namespace(**{**vars(args), "seed": seed, "steps": steps, "command": command})
+
+
+def train_run(run: argparse.Namespace) -> tuple[dict[str, Any], bytes]:
+    """One training run where it is called (here, or as a Ray task): rl_zoo3 in a subprocess,
+    then the final evaluation; the training record and the zip's bytes."""
     with tempfile.TemporaryDirectory(prefix="vsenvs-train-") as tmp:
-        log_folder = args.log_folder or Path(tmp)
-        command = zoo_command(args, steps, log_folder)
+        log_folder = run.log_folder or Path(tmp)
+        command = zoo_command(run, run.steps, log_folder)
         start = time.perf_counter()
-        subprocess.run(command, check=True, cwd=Path(__file__).parents[1])
+        environ = {**os.environ, "PYTHONPATH": search_path()}
+        subprocess.run(command, check=True, cwd=Path(__file__).parents[1], env=environ)
         wall_time = time.perf_counter() - start
-        runs = sorted((log_folder / args.algo).glob(f"{agents.zoo_name(args.env)}_*"))
-        run = max(runs, key=lambda p: int(p.name.rsplit("_", 1)[1]))
-        config = run / run.name.rsplit("_", 1)[0]
+        runs = sorted((log_folder / run.algo).glob(f"{agents.zoo_name(run.env)}_*"))
+        folder = max(runs, key=lambda p: int(p.name.rsplit("_", 1)[1]))
+        config = folder / folder.name.rsplit("_", 1)[0]
         hyperparams = yaml.load((config / "config.yml").read_text(), Loader=_ZooLoader)
-        kept = run / ("best_model.zip" if args.keep == "best" else f"{config.name}.zip")
+        kept = folder / ("best_model.zip" if run.keep == "best" else f"{config.name}.zip")
         model_bytes = kept.read_bytes()
-        trained = trained_steps(run / f"{config.name}.zip")
-        curve = learning_curve(run)
-    env = gym.make(args.env, **EVAL_KWARGS[args.env])
-    model = agents.load_zip(model_bytes, args.algo, env)
-    seeds = list(range(FINAL_SEED, FINAL_SEED + args.final_episodes))
-    final = final_evaluation(model, args.env, seeds)
+        trained = trained_steps(folder / f"{config.name}.zip")
+        curve = learning_curve(folder)
+    env = gym.make(run.env, **EVAL_KWARGS[run.env])
+    model = agents.load_zip(model_bytes, run.algo, env)
+    seeds = list(range(FINAL_SEED, FINAL_SEED + run.final_episodes))
+    final = final_evaluation(model, run.env, seeds)
     record = {
-        "algo": args.algo,
-        "env_id": args.env,
+        "algo": run.algo,
+        "env_id": run.env,
         "env_kwargs": hyperparams.pop("env_kwargs", {}),
         "env_wrapper": hyperparams.pop("env_wrapper", None),
         "yml_n_timesteps": hyperparams.pop("n_timesteps"),
-        "eval_env_kwargs": EVAL_KWARGS[args.env],
+        "eval_env_kwargs": EVAL_KWARGS[run.env],
         "hyperparameters": hyperparams,
-        "seed": args.seed,
+        "seed": run.seed,
         "training_steps": trained,
-        "kept": _kept(args.keep, curve),
+        "kept": _kept(run.keep, curve),
         "wall_time_s": round(wall_time, 1),
         "learning_curve": curve,
         "final": final,
-        "command": shlex.join(["python", "-m", "benchmarks", "train", *_reproducible(argv)]),
+        "command": shlex.join(run.command),
         "versions": {p: version(p) for p in ("stable-baselines3", "sb3-contrib", "rl_zoo3")}
         | {"vsenvs": vsenvs.__version__},
     }
-    folder = ship(out, record, model_bytes)
-    rounded = f" (asked {steps}: PPO trains whole rollouts)" if trained != steps else ""
-    print(
-        f"{args.algo} on {args.env}: {trained} steps{rounded} in {wall_time:.0f} s; "
-        f"final success {final['success_rate']:.0%} over {len(seeds)} episodes "
-        f"(mean return {final['mean_return']:.3g}); "
-        f"wrote {folder}"
-    )
-    return 0
+    return record, model_bytes
 
 
 def trained_steps(zip_path: Path) -> int:
@@ -263,7 +307,19 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--env", help=f"one of {sorted(EVAL_KWARGS)}")
     parser.add_argument("--algo", choices=ALGOS)
     parser.add_argument("--steps", type=integer_at_least(1), help="timesteps (default: the yml's)")
-    parser.add_argument("--seed", type=integer_at_least(0), default=0)
+    seeds = parser.add_mutually_exclusive_group()
+    seeds.add_argument("--seed", type=integer_at_least(0), default=0)
+    seeds.add_argument(
+        "--seeds",
+        type=seed_set,
+        help="several training seeds, 0-4 or 0,3: one run each, into --out/seed<k>",
+    )
+    parser.add_argument(
+        "--ray",
+        metavar="ADDRESS",
+        help="run each training as a Ray task on this cluster ('ray://host:10001', or 'local' "
+        'to start one here; pip install "vsenvs[ray]"): the models and records come back here',
+    )
     where = parser.add_mutually_exclusive_group()
     where.add_argument(
         "--out", type=Path, default=SCRATCH, help=f"models folder (default: {SCRATCH})"
@@ -301,12 +357,17 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _reproducible(argv: list[str]) -> list[str]:
-    """``argv`` without ``--log-folder DIR``, ``--out DIR``, ``--ship`` and ``--force``: where
-    logs and the model went does not change the agent."""
+    """``argv`` without ``--log-folder DIR``, ``--out DIR``, ``--ship``, ``--force``, ``--ray``
+    and the seeds: where logs and the model went, and where it ran, do not change the agent
+    (:func:`_one_seed` adds the run's own seed)."""
     out, args = [], iter(argv)
     for arg in args:
         if arg in ("--log-folder", "--out"):
             next(args, None)
-        elif arg not in ("--ship", "--force") and not arg.startswith(("--log-folder=", "--out=")):
+        elif arg in ("--seed", "--seeds", "--ray"):
+            next(args, None)  # the seed is the run's own; where it ran does not change it
+        elif arg not in ("--ship", "--force") and not arg.startswith(
+            ("--log-folder=", "--out=", "--seed=", "--seeds=", "--ray=")
+        ):
             out.append(arg)
     return out

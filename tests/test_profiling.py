@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
+import pytest
 
 import vsenvs  # noqa: F401  (registers the IDs)
 from vsenvs.profiling import part, profile
@@ -29,11 +30,8 @@ def test_a_part_that_raises_is_counted_and_the_error_passes():
     def fails() -> None:
         raise KeyError("x")
 
-    with profile() as collected:
-        try:
-            fails()
-        except KeyError:
-            pass
+    with profile() as collected, pytest.raises(KeyError):
+        fails()
     assert collected.calls["fails"] == 1
 
 

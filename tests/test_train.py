@@ -81,6 +81,39 @@ def _no_training(*args, **kwargs):
     raise _Trained
 
 
+@pytest.mark.slow
+def test_training_seeds_run_as_ray_tasks_and_come_back_here(tmp_path, capsys):
+    """``--seeds 0-1 --ray local``: two rl_zoo3 runs as Ray tasks, each seed's model and
+    record written here, each record's command reproducing that seed alone."""
+    argv = ["--env", "vsenvs/CableRobot-v1", "--algo", "ppo", "--steps", "256", "--seeds", "0-1"]
+    argv += ["--out", str(tmp_path), "--evals", "1", "--eval-episodes", "1"]
+    argv += ["--final-episodes", "1", "--ray", "local", "--hyperparams", *PPO_SMOKE]
+    assert train.main(argv) == 0
+    zips = {}
+    for seed in (0, 1):
+        folder = train.model_dir("vsenvs/CableRobot-v1", "ppo", tmp_path / f"seed{seed}")
+        record = json.loads((folder / "record.json").read_text())
+        assert record["seed"] == seed and f"--seed {seed}" in record["command"]
+        assert "--ray" not in record["command"] and "--seeds" not in record["command"]
+        zip_path = next(folder.glob("*.zip"))
+        zips[seed] = agents.verified_bytes(tmp_path / f"seed{seed}", zip_path)
+    assert zips[0] != zips[1]  # two trainings, not one copied
+    assert capsys.readouterr().out.count("wrote ") == 2
+
+
+def test_several_seeds_are_not_shipped_and_a_seed_is_one_or_the_other(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        train.main(["--env", "vsenvs/CableRobot-v1", "--algo", "ppo", "--seeds", "0-4", "--ship"])
+    assert exit_.value.code == 2 and "--ship takes one seed" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        train._parser().parse_args(["--seed", "1", "--seeds", "0-4"])
+    for bad in ("4-0", "1,1", "-1", "a"):
+        with pytest.raises(SystemExit):
+            train._parser().parse_args(["--seeds", bad])
+    kept = train._reproducible(["--env", "E", "--seeds", "0-4", "--ray", "local", "--seed=3"])
+    assert kept == ["--env", "E"]
+
+
 def test_train_writes_to_a_scratch_folder_unless_shipping(monkeypatch, tmp_path, capsys):
     out = train._parser().parse_args(["--env", "vsenvs/CableRobot-v1", "--algo", "ppo"]).out
     assert out == train.SCRATCH and MODELS.resolve() not in out.resolve().parents
