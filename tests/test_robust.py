@@ -1,0 +1,112 @@
+"""``python -m benchmarks robust``: the worst-case search keeps its budget, its worst context
+replays, its record is valid JSON, and bad arguments are argparse errors."""
+
+from __future__ import annotations
+
+import ast
+import json
+import re
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from benchmarks import robust
+from vsenvs.catalog import DECLARATIONS
+
+ENV_ID = "vsenvs/IBVS3D-v1"
+POLICY = "Lyapunov gain (Prop. 3)"
+#: Two cheap searches: IBVS3D's worst case fails (an intrinsics error), the cable's succeeds late.
+CASES = [(ENV_ID, POLICY, 6, 3), ("vsenvs/CableRobot-v1", "CableMFPT", 5, 0)]
+
+
+@pytest.mark.parametrize("budget", [5, 6, 7, 12, 13, 40, 41, 97, 200])
+@pytest.mark.parametrize("dims", [1, 2, 4, 8])
+def test_the_population_plan_never_exceeds_the_budget(budget, dims):
+    size, generations = robust.population_plan(budget, dims)
+    assert size >= 5 and generations >= 0
+    assert size * (generations + 1) <= budget
+
+
+def test_a_context_is_rounded_to_its_resolution_inside_its_box():
+    features = robust.free_features(gym.make("vsenvs/PBVSArm-v1").unwrapped.context_space)
+    low, high = (np.array([getattr(f, end) for f in features]) for end in ("low", "high"))
+    for x in np.random.default_rng(0).uniform(-1.0, 1.0, size=(50, len(features))):
+        values = np.array(list(robust.context_of(x, features).values()))
+        exact = low + (x + 1.0) * (high - low) / 2.0
+        assert np.all((low <= values) & (values <= high))
+        assert np.all(np.abs(values - exact) <= robust.RESOLUTION * (high - low))
+    corners = robust.context_of(np.array([-1.0, 1.0] * (len(features) // 2)), features)
+    assert list(corners.values()) == [[f.low, f.high][k % 2] for k, f in enumerate(features)]
+
+
+def _replay(env_id: str, policy: str, context: dict[str, float], seed: int) -> float | None:
+    """Time to tolerance (s) of the episode, or ``None`` without success: an independent loop."""
+    env = gym.make(env_id, context=context, **robust.env_kwargs(env_id))
+    policy = DECLARATIONS[env_id].policies[policy].build(env)
+    obs, info = env.reset(seed=seed)
+    assert info["context"] == pytest.approx(context)
+    for k in range(1, env.spec.max_episode_steps + 1):
+        obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
+        if info["is_success"]:
+            return k * env.unwrapped.control_period
+        if terminated or truncated:
+            return None
+    return None
+
+
+@pytest.mark.parametrize(("env_id", "policy", "budget", "seed"), CASES)
+def test_a_tiny_search_keeps_its_budget_and_its_worst_context_replays(
+    env_id, policy, budget, seed, tmp_path, capsys
+):
+    argv = ["--env", env_id, "--policy", policy, "--budget", str(budget), "--seed", str(seed)]
+    assert robust.main([*argv, "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    name = env_id.removeprefix("vsenvs/")
+    (row,) = [line for line in out.splitlines() if line.startswith(f"| {name} |")]
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[1] == policy and 1 <= int(cells[2]) <= budget
+    context = ast.literal_eval(re.fullmatch(r"`(.*)`", cells[5]).group(1))
+    space = gym.make(env_id).unwrapped.context_space
+    assert set(context) == set(space.names)
+
+    replayed = _replay(env_id, policy, context, seed)
+    if cells[4].startswith("FAIL"):
+        assert replayed is None
+    else:
+        period = gym.make(env_id).unwrapped.control_period
+        assert replayed is not None and abs(replayed - float(cells[4])) <= period
+
+    record = json.loads((tmp_path / "robust.json").read_text())
+    (found,) = record["searches"]
+    assert found["env_id"] == env_id and found["policy"] == policy
+    assert found["episodes"] == len(found["played"]) <= budget
+    assert found["worst"]["context"] == context
+    assert found["worst"]["objective"] == max(e["objective"] for e in found["played"])
+    assert found["played"][0]["context"] == space.nominal()
+    assert {"theorem", "inside", "max_increase"} <= set(found["worst"]["envelope"])
+    assert (tmp_path / "robust.md").read_text() in out
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--budget", "4"], "--budget: must be an integer >= 5"),
+        (["--budget", "many"], "--budget: must be an integer >= 5"),
+        (["--seed", "-1"], "--seed: must be an integer >= 0"),
+        (["--env", "vsenvs/Nope-v1"], "--env: invalid choice"),
+        (["--env", "vsenvs/PBVSArmGoal-v1"], "--env: invalid choice"),
+        (["--env", ENV_ID, "--policy", "CableMFPT"], "--policy: ['CableMFPT'] is no policy"),
+    ],
+)
+def test_bad_arguments_are_argparse_errors(argv, message, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        robust.main(argv)
+    assert exit_.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_a_budget_below_the_smallest_population_is_a_value_error():
+    law = DECLARATIONS[ENV_ID].policies[POLICY].build
+    with pytest.raises(ValueError, match="budget"):
+        robust.search(ENV_ID, POLICY, law, 4, 0)
