@@ -4,15 +4,15 @@ For each policy (default: the classical laws of the regulation tasks) a search o
 context box (docs/contexts.md) looks for the plant on which one seeded episode takes longest to
 reach the tolerance: SciPy's ``differential_evolution`` over the box normalised to [-1, 1]
 (``seed`` = ``--seed``, ``polish=False``), its population and generations set so that at most
-``--budget`` episodes run (a counter stops the search at the budget in any case; the search
-also ends, as SciPy's does with ``tol=0``, once the whole population scores the same, e.g.
-every member fails: nothing is worse). The
-objective of a context is the time to tolerance (s) of the episode ``reset(seed=--seed)``
-of ``gym.make(id, context=...)`` with the fast sensor the agents train on; an episode without
-success (time limit, or terminated without success) scores the time limit plus
-:data:`FAIL_PENALTY` of it, the worst value. The first member of the initial population is the
-nominal plant, so the worst case found is at least as slow as the nominal one. Every context
-is rounded before it is played, so the printed dict replays the episode exactly.
+``--budget`` episodes run; a counter stops the search at the budget in any case, and the search
+also ends, as SciPy's does with ``tol=0``, once the whole population scores the same (e.g. every
+member fails: nothing is worse). The objective of a context is the time to tolerance (s) of the
+episode ``reset(seed=--seed)`` of ``gym.make(id, context=...)`` with the fast sensor the agents
+train on; an episode without success (time limit, or terminated without success) scores the
+time limit plus 10 % (:data:`FAIL_PENALTY`), the worst value. The first member of the initial
+population is the nominal plant, so the worst case found is at least as slow as the nominal
+one. Every context is rounded before it is played, so the printed dict replays the episode
+exactly.
 
 Beside the worst case, the envelope of the laws with a guarantee, on the worst episode:
 
@@ -22,7 +22,7 @@ Beside the worst case, the envelope of the laws with a guarantee, on the worst e
   inside if the episode succeeded by then.
 * ``IBVSLyapunovGain`` (paper 002, Prop. 3) and ``CableMFPT`` (paper 001, Thm. 1):
   ``V = |e|^2`` of the true error never increases; the largest step increase of ``V`` is
-  reported, inside if it is at most rounding (:data:`ROUNDING` of ``V``).
+  reported, inside if it is at most rounding (1e-9 of ``V``, :data:`ROUNDING`).
 
 The theorems assume what the simulation may break (measurement noise, intrinsics error,
 saturation, the sampled loop, ball dynamics): a worst case outside its envelope is reported as

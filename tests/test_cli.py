@@ -48,7 +48,7 @@ def test_a_bad_or_missing_command_is_an_argparse_error(argv, capsys):
     assert "COMMAND" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("command", ["compare", "pbvs", "cable", "ibvs", "qp"])
+@pytest.mark.parametrize("command", ["compare", "pbvs", "cable", "ibvs", "qp", "robust"])
 def test_command_help_is_plain_text(command, capsys):
     module = __import__(f"benchmarks.{command}", fromlist=["main"])
     with pytest.raises(SystemExit) as exit_:
