@@ -110,3 +110,11 @@ def test_a_budget_below_the_smallest_population_is_a_value_error():
     law = DECLARATIONS[ENV_ID].policies[POLICY].build
     with pytest.raises(ValueError, match="budget"):
         robust.search(ENV_ID, POLICY, law, 4, 0)
+
+
+def test_the_counter_stops_a_search_planned_beyond_its_budget(monkeypatch):
+    """Even if the plan asked for more generations, no episode beyond the budget is played."""
+    monkeypatch.setattr(robust, "population_plan", lambda budget, dims: (5, 10))
+    law = DECLARATIONS["vsenvs/CableRobot-v1"].policies["CableMFPT"].build
+    found = robust.search("vsenvs/CableRobot-v1", "CableMFPT", law, 7, 0)
+    assert len(found.episodes) == 7 and found.quiet is not None
