@@ -12,7 +12,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import vsenvs  # noqa: F401  (registers the IDs)
-from controllers import PBVSMFPT, CableMFPT
+from controllers import PBVSMFPT, CableMFPT, IBVSLyapunovGain
 from controllers.geometry import inverse
 from vsenvs.catalog import DECLARATIONS
 from vsenvs.contexts import SHELL, ContextSpace, Feature
@@ -243,8 +243,9 @@ def test_from_env_builds_the_same_controller_whatever_the_sample(env_id):
 # -- the property of issue 20: the paper's laws converge on drawn plants -------------------------
 def _episode(env, policy, seed: int) -> tuple[dict, int]:
     observation, info = env.reset(seed=seed)
+    state = None
     for step in range(1, env.spec.max_episode_steps + 1):
-        action, _ = policy.predict(observation, deterministic=True)
+        action, state = policy.predict(observation, state, deterministic=True)
         observation, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
             return info, step
@@ -289,3 +290,21 @@ def test_the_taught_goal_is_the_metric_goal_with_a_calibrated_camera():
     assert np.linalg.norm(env.goal_pose[:3, 3] - env.T_cstar_o[:3, 3]) > 0.005
     with pytest.raises(ValueError, match="goal"):
         gym.make(vsenvs_id("PBVSArm"), goal="learned")
+
+
+def test_prop3_converges_on_twenty_test_plants_with_the_taught_target():
+    """Every ``"test"`` plant of IBVS3D (depth noise, intrinsics error) on the ideal device:
+    the observed target is taught through the same back-projection, so Prop. 3's law reaches
+    the 2 mm tolerance on the true error; with ``goal="metric"`` a 3 % error leaves it 7 mm
+    off (the measured error settles where ``K'^-1 K s = s*``)."""
+    env = gym.make(vsenvs_id("IBVS3D"), robot="ideal", context="test")
+    policy = IBVSLyapunovGain.from_env(env)
+    for seed in range(20):
+        info, steps = _episode(env, policy, seed)
+        assert info["is_success"], (seed, info["context"], steps, info["e_M_true"])
+    plant = {"intrinsics_error": 0.03, "depth_noise": 0.0}
+    env = gym.make(vsenvs_id("IBVS3D"), robot="ideal", context=plant, goal="metric")
+    info, _ = _episode(env, IBVSLyapunovGain.from_env(env), 0)
+    assert not info["is_success"] and info["e_M_true"] > 0.005
+    taught = gym.make(vsenvs_id("IBVS3D"), robot="ideal").unwrapped
+    np.testing.assert_allclose(taught.goal_features, taught.target_features, atol=1e-12)

@@ -69,6 +69,7 @@ __all__ = [
     "HEADLESS_RENDER_MODES",
     "MAX_CONTROL_PERIOD",
     "MAX_LATENCY",
+    "GOALS",
     "MIN_CONTROL_PERIOD",
     "SCENE_CAMERA",
     "Disturbance",
@@ -78,6 +79,10 @@ __all__ = [
     "project",
 ]
 
+#: Goals a task's measured error can be taken to: ``"taught"`` (what the perception reports
+#: with the camera at the goal, "teach by showing", so a camera-model error cancels there) or
+#: ``"metric"`` (the true goal).
+GOALS = ("taught", "metric")
 #: Name of the world camera every scene provides for ``render_mode`` (separate from sensors).
 SCENE_CAMERA = "scene"
 #: Largest rendered frame (pixels per side) MuJoCo's offscreen buffer is asked for.

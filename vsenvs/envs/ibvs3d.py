@@ -20,7 +20,7 @@ from controllers import validate
 from controllers.geometry import exp_so3, inverse, norm, pose, principal_axes
 from vsenvs.camera import CameraModel, transform_points
 from vsenvs.contexts import ContextSpace, Feature
-from vsenvs.envs.base import SCENE_CAMERA, ServoEnv
+from vsenvs.envs.base import GOALS, SCENE_CAMERA, ServoEnv
 from vsenvs.envs.target_motion import ScriptedObjectMotion
 from vsenvs.robots.camera_devices import (
     CAMERA,
@@ -139,6 +139,7 @@ class IBVS3DEnv(ServoEnv):
     | ``terminate_on_success`` | ``True`` | end the episode at success |
     | ``max_lost_frames`` | ``0`` | consecutive lost frames tolerated (below) |
     | ``intrinsics_error`` | ``0.0`` | relative error of (fx, fy, cx, cy) of the back-projection |
+    | ``goal`` | ``"taught"`` | the ``target`` observed: ``"taught"``, ``"metric"`` (below) |
     | ``latency`` | ``0.0`` | measurement age (s), whole control periods |
     | ``dropout`` | ``0.0`` | probability that a frame is lost |
     | ``render_mode``, ``render_size`` | ``None, (640, 480)`` | scene camera mode, (width, height) |
@@ -150,7 +151,11 @@ class IBVS3DEnv(ServoEnv):
     realism kwargs act in the sensor layer (docs/architecture.md): the observed ``s`` is the
     measurement of ``latency`` s ago; with ``intrinsics_error`` the points are back-projected
     with the perturbed ``K'`` (for ``"points"``: ``s' = K'^-1 K s``, exactly what projecting
-    with ``K`` and back-projecting with ``K'`` gives).
+    with ``K`` and back-projecting with ``K'`` gives). With ``goal="taught"`` (the default) the
+    observed ``target`` is ``s*`` as the sensor reports it at the goal (``K'^-1 K s*``, teach by
+    showing), so the measured error vanishes at the true goal; ``"metric"`` observes the true
+    ``s*``, and a law that sees only the measurement then settles off the goal (2.5 mm at 1 %,
+    7.4 mm at 3 %, beyond the 2 mm tolerance). Success and the reward use the true ``s*``.
 
     Sensors: ``"points"`` (fast) gives the true points scaled by ``1 + eps``,
     ``eps ~ U(-depth_noise, depth_noise)`` per point and step (docs/paper002.md §3.4); with
@@ -177,7 +182,9 @@ class IBVS3DEnv(ServoEnv):
 
     * v1: each reset's seed spawns one random stream per consumer (start, context, noise,
       dropout, disturbance: docs/architecture.md), so seeded episodes differ from v0's;
-      dynamics, rewards, spaces and kwargs are unchanged.
+      dynamics, rewards and spaces are unchanged; new kwargs ``context``,
+      ``context_visible`` and ``goal`` (a taught goal, equal to v0's with the default
+      calibrated camera).
     * v0: initial version.
     """
 
@@ -201,8 +208,10 @@ class IBVS3DEnv(ServoEnv):
         terminate_on_success: bool = True,
         max_lost_frames: int = 0,
         intrinsics_error: float = 0.0,
+        goal: str = "taught",
         **kwargs: Any,
     ) -> None:
+        self.goal = validate.choice("goal", goal, GOALS)
         nominal = (
             validate.real("max_linear_speed", max_linear_speed, 0.0, MAX_SPEED, low_open=True),
             validate.real("max_angular_speed", max_angular_speed, 0.0, MAX_SPEED, low_open=True),
@@ -274,7 +283,15 @@ class IBVS3DEnv(ServoEnv):
         )
         self._object_pose = self.T_goal.copy()
         self._world_points = transform_points(self._object_pose, self.target_features)
-        self._target32 = self.target_features.ravel().astype(np.float32)
+        self._teach()
+
+    def _teach(self) -> None:
+        """The goal the observation's ``target`` and the measured error use (``goal``): what
+        the sensor reports of the true ``s*`` without noise, or ``s*`` itself (``"metric"``).
+        Taught again whenever a context changes the camera model."""
+        s_star = self.target_features
+        self.goal_features = self.point_camera.taught(s_star) if self.goal == "taught" else s_star
+        self._target32 = self.goal_features.ravel().astype(np.float32)
 
     @property
     def camera_sensor(self) -> PointCamera:
@@ -324,6 +341,7 @@ class IBVS3DEnv(ServoEnv):
     def _apply_context(self, context: dict[str, float]) -> None:
         self.point_camera.depth_noise = self.depth_noise = context["depth_noise"]
         self.point_camera.set_intrinsics_error(context["intrinsics_error"])
+        self._teach()
 
     def _context_in_use(self) -> dict[str, float]:
         """The sensor's features (a (4,) ``intrinsics_error`` kwarg reads back as its mean)."""
@@ -358,7 +376,7 @@ class IBVS3DEnv(ServoEnv):
     def _observe(self, reading: Reading) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         target, root_n = self.target_features, math.sqrt(self.n_points)
         e_true = (self._frame_features() - target).ravel()
-        e_meas = (reading.value - target).ravel()
+        e_meas = (reading.value - self.goal_features).ravel()
         e_M_true = norm(e_true) / root_n
         limits = self.plant.velocity_limits()
         observation = {  # projected onto the Box by the template (and the goal variant)
@@ -435,7 +453,9 @@ class IBVS3DTrackingEnv(IBVS3DEnv):
 
     * v1: each reset's seed spawns one random stream per consumer (start, context, noise,
       dropout, disturbance: docs/architecture.md), so seeded episodes differ from v0's;
-      dynamics, rewards, spaces and kwargs are unchanged.
+      dynamics, rewards and spaces are unchanged; new kwargs ``context``,
+      ``context_visible`` and ``goal`` (a taught goal, equal to v0's with the default
+      calibrated camera).
     * v0: initial version.
     """
 

@@ -26,6 +26,7 @@ from controllers.geometry import (
     rot_xyz,
 )
 from vsenvs.contexts import ContextSpace, Feature
+from vsenvs.envs.base import GOALS
 from vsenvs.envs.board import (
     ACTION_SCALE,
     CAMERA,
@@ -70,8 +71,6 @@ SCENARIOS = {
 }
 #: The error coordinates ``y`` the observation can use (docs/paper000.md §1.4).
 ERROR_COORDINATES = ("log", "euler")
-#: The goals the measured ``y`` is taken to: taught through the perception, or metric.
-GOALS = ("taught", "metric")
 _MAX_DRAWS = 200
 #: Bound of the observation ``y`` per component: |y_t| (m, beyond the arm's reach), |y_r| (rad).
 _Y_BOUND = np.array([4.0] * 3 + [np.pi] * 3, dtype=np.float32)

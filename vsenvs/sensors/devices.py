@@ -158,6 +158,11 @@ class PointCamera(CameraSensor):
         super().set_intrinsics_error(error)
         self._seen_as = self.camera.seen_as(self.perceived)
 
+    def taught(self, points: np.ndarray) -> np.ndarray:
+        """What the sensor reports of ``points`` (n, 3, cv frame, m) without noise ("teach by
+        showing"): ``K'^-1 K`` applied, so the camera model's error is taught."""
+        return points @ self._seen_as.T
+
     def in_view(self, points: np.ndarray) -> np.ndarray:
         """Mask ``(n,)`` of the points (cv frame, m) in front of the camera and in the image."""
         pixels, _, in_front = self.camera.project(points)
