@@ -3,6 +3,8 @@
 import re
 from pathlib import Path
 
+import pytest
+
 README = Path(__file__).resolve().parent.parent / "README.md"
 
 
@@ -44,3 +46,20 @@ def test_the_environment_table_is_the_catalog():
         "README's environment table differs from vsenvs/catalog.py: paste "
         "vsenvs.catalog.environment_table()"
     )
+
+
+def test_every_generated_result_block_is_its_source(tmp_path):
+    """README.md and docs/ show results only as generated blocks of the benchmarks' committed
+    output (docs/results/): ``python -m benchmarks results`` rewrites them, and a hand-typed
+    change to one fails here."""
+    from benchmarks import results
+
+    stale = [p.name for p in results.documents() if results.render(p.read_text()) != p.read_text()]
+    assert not stale, f"stale generated blocks in {stale}: run python -m benchmarks results"
+    (tmp_path / "r.md").write_text("# A\n\n## Table 1 (x)\n\n| a |\n\n## Next\n\nno\n")
+    block = '<!-- generated: r.md "Table 1" -->\nold\n<!-- end generated -->'
+    assert "| a |\n<!-- end" in results.render(block, tmp_path)
+    with pytest.raises(ValueError, match="no heading"):
+        results.render(block.replace("Table 1", "Table 2"), tmp_path)
+    with pytest.raises(ValueError, match="missing.md"):
+        results.render(block.replace("r.md", "missing.md"), tmp_path)
