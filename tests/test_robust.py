@@ -11,7 +11,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from benchmarks import robust
+from benchmarks import robust, worst_case
 from vsenvs.catalog import DECLARATIONS
 
 ENV_ID = "vsenvs/IBVS3D-v1"
@@ -23,26 +23,26 @@ CASES = [(ENV_ID, POLICY, 6, 3), ("vsenvs/CableRobot-v1", "CableMFPT", 5, 0)]
 @pytest.mark.parametrize("budget", [5, 6, 7, 12, 13, 40, 41, 97, 200])
 @pytest.mark.parametrize("dims", [1, 2, 4, 8])
 def test_the_population_plan_never_exceeds_the_budget(budget, dims):
-    size, generations = robust.population_plan(budget, dims)
+    size, generations = worst_case.population_plan(budget, dims)
     assert size >= 5 and generations >= 0
     assert size * (generations + 1) <= budget
 
 
 def test_a_context_is_rounded_to_its_resolution_inside_its_box():
-    features = robust.free_features(gym.make("vsenvs/PBVSArm-v1").unwrapped.context_space)
+    features = worst_case.free_features(gym.make("vsenvs/PBVSArm-v1").unwrapped.context_space)
     low, high = (np.array([getattr(f, end) for f in features]) for end in ("low", "high"))
     for x in np.random.default_rng(0).uniform(-1.0, 1.0, size=(50, len(features))):
-        values = np.array(list(robust.context_of(x, features).values()))
+        values = np.array(list(worst_case.context_of(x, features).values()))
         exact = low + (x + 1.0) * (high - low) / 2.0
         assert np.all((low <= values) & (values <= high))
-        assert np.all(np.abs(values - exact) <= robust.RESOLUTION * (high - low))
-    corners = robust.context_of(np.array([-1.0, 1.0] * (len(features) // 2)), features)
+        assert np.all(np.abs(values - exact) <= worst_case.RESOLUTION * (high - low))
+    corners = worst_case.context_of(np.array([-1.0, 1.0] * (len(features) // 2)), features)
     assert list(corners.values()) == [[f.low, f.high][k % 2] for k, f in enumerate(features)]
 
 
 def _replay(env_id: str, policy: str, context: dict[str, float], seed: int) -> float | None:
     """Time to tolerance (s) of the episode, or ``None`` without success: an independent loop."""
-    env = gym.make(env_id, context=context, **robust.env_kwargs(env_id))
+    env = gym.make(env_id, context=context, **worst_case.env_kwargs(env_id))
     policy = DECLARATIONS[env_id].policies[policy].build(env)
     obs, info = env.reset(seed=seed)
     assert info["context"] == pytest.approx(context)
@@ -109,12 +109,12 @@ def test_bad_arguments_are_argparse_errors(argv, message, capsys):
 def test_a_budget_below_the_smallest_population_is_a_value_error():
     law = DECLARATIONS[ENV_ID].policies[POLICY].build
     with pytest.raises(ValueError, match="budget"):
-        robust.search(ENV_ID, POLICY, law, 4, 0)
+        worst_case.search(ENV_ID, POLICY, law, 4, 0)
 
 
 def test_the_counter_stops_a_search_planned_beyond_its_budget(monkeypatch):
     """Even if the plan asked for more generations, no episode beyond the budget is played."""
-    monkeypatch.setattr(robust, "population_plan", lambda budget, dims: (5, 10))
+    monkeypatch.setattr(worst_case, "population_plan", lambda budget, dims: (5, 10))
     law = DECLARATIONS["vsenvs/CableRobot-v1"].policies["CableMFPT"].build
-    found = robust.search("vsenvs/CableRobot-v1", "CableMFPT", law, 7, 0)
+    found = worst_case.search("vsenvs/CableRobot-v1", "CableMFPT", law, 7, 0)
     assert len(found.episodes) == 7 and found.quiet is not None
