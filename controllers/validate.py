@@ -11,11 +11,51 @@ from __future__ import annotations
 
 import numbers
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
-__all__ = ["boolean", "choice", "integer", "real", "vector"]
+__all__ = ["Interval", "boolean", "choice", "entries", "integer", "real", "vector"]
+
+
+class Interval(NamedTuple):
+    """The physical range of a kwarg, ``[low, high]`` (``(`` / ``)`` where open; ``None``: no
+    bound), one value that the validation, the docstring tables and the tests all read."""
+
+    low: float | None
+    high: float | None
+    low_open: bool = False
+    high_open: bool = False
+
+    def __str__(self) -> str:
+        """``"[0, 10]"``, ``"(0, 0.05]"``: the form the Arguments tables state."""
+        low, high = (
+            ("-inf" if self.low is None else f"{self.low:g}"),
+            ("inf" if self.high is None else f"{self.high:g}"),
+        )
+        return f"{'(' if self.low_open else '['}{low}, {high}{')' if self.high_open else ']'}"
+
+    def real(self, name: str, value: Any) -> float:
+        """:func:`real` in this interval."""
+        return real(
+            name, value, self.low, self.high, low_open=self.low_open, high_open=self.high_open
+        )
+
+    def integer(self, name: str, value: Any) -> int:
+        """:func:`integer` in this (closed) interval."""
+        return integer(name, value, self.low, self.high)
+
+    def vector(self, name: str, value: Any, shape: tuple[int | None, ...]) -> np.ndarray:
+        """:func:`vector` with every entry in this interval."""
+        return vector(
+            name,
+            value,
+            shape,
+            self.low,
+            self.high,
+            low_open=self.low_open,
+            high_open=self.high_open,
+        )
 
 
 def real(
@@ -101,6 +141,15 @@ def vector(
     if not inside:
         rule = _range(low, high, low_open, high_open)
         raise ValueError(f"{name} must hold finite numbers{rule}, got {value!r}")
+    return array
+
+
+def entries(name: str, value: Any, bounds: Sequence[Interval | None]) -> np.ndarray:
+    """A finite vector of ``len(bounds)`` entries, entry ``i`` in ``bounds[i]`` (None: any)."""
+    array = vector(name, value, (len(bounds),))
+    for i, (x, bound) in enumerate(zip(array, bounds, strict=True)):
+        if bound is not None and not _inside(float(x), *bound):
+            raise ValueError(f"{name}[{i}] must lie in {bound}, got {value!r}")
     return array
 
 

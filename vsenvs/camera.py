@@ -213,6 +213,10 @@ class CameraModel:
         return rgb, depth
 
 
+#: ``intrinsics_error``: each relative error of ``(fx, fy, cx, cy)`` in (-0.5, 0.5).
+INTRINSICS_ERROR = validate.Interval(-0.5, 0.5, low_open=True, high_open=True)
+
+
 def intrinsics_error(value: float | np.ndarray) -> np.ndarray:
     """The ``intrinsics_error`` kwarg as (4,) relative errors of ``(fx, fy, cx, cy)``.
 
@@ -220,10 +224,8 @@ def intrinsics_error(value: float | np.ndarray) -> np.ndarray:
     four (a ragged one is a ValueError naming the kwarg, not numpy's).
     """
     if isinstance(value, list | tuple | np.ndarray):
-        return validate.vector(
-            "intrinsics_error", value, (4,), -0.5, 0.5, low_open=True, high_open=True
-        )
-    e = validate.real("intrinsics_error", value, -0.5, 0.5, low_open=True, high_open=True)
+        return INTRINSICS_ERROR.vector("intrinsics_error", value, (4,))
+    e = INTRINSICS_ERROR.real("intrinsics_error", value)
     return np.full(4, e)
 
 

@@ -47,14 +47,16 @@ import gymnasium as gym
 import numpy as np
 
 from controllers import validate
-from vsenvs.sensors.channel import Measurement, MeasurementChannel, Reading, Realism
+from vsenvs.sensors.channel import DROPOUT, Measurement, MeasurementChannel, Reading, Realism
 from vsenvs.sim import Simulation, has_display
 from vsenvs.streams import Streams
 
 __all__ = [
     "HEADLESS_RENDER_MODES",
+    "KWARG_BOUNDS",
     "MAX_CONTROL_PERIOD",
     "MAX_LATENCY",
+    "MAX_LOST_FRAMES",
     "MIN_CONTROL_PERIOD",
     "SCENE_CAMERA",
     "Disturbance",
@@ -73,6 +75,17 @@ MAX_RENDER_SIDE = 4096
 MIN_CONTROL_PERIOD, MAX_CONTROL_PERIOD = 1e-4, 10.0
 #: Oldest measurement (s) a ``latency`` may deliver (bounds the channel's queue).
 MAX_LATENCY = 10.0
+#: Most consecutive lost frames ``max_lost_frames`` may tolerate: beyond every episode length
+#: (at most 2000 steps registered), so 10^6 already means "never end on lost frames".
+MAX_LOST_FRAMES = 10**6
+#: The physical range of each template kwarg (:class:`~controllers.validate.Interval`), read by
+#: the validation below, stated in every task's Arguments table and tested against it.
+KWARG_BOUNDS: dict[str, validate.Interval] = {
+    "control_period": validate.Interval(MIN_CONTROL_PERIOD, MAX_CONTROL_PERIOD),
+    "latency": validate.Interval(0.0, MAX_LATENCY),
+    "dropout": DROPOUT,
+    "max_lost_frames": validate.Interval(0, MAX_LOST_FRAMES),
+}
 #: Render modes that need no display.
 HEADLESS_RENDER_MODES = ("rgb_array", "depth_array")
 
@@ -126,8 +139,9 @@ class ServoEnv(gym.Env):
         action_scale: physical units per unit action, one per action component.
         control_period: time each action is held (s), in [1e-4, 10].
         latency: measurement age (s), a whole number of control periods, at most 10 s.
-        dropout: probability in [0, 1) that a frame is lost.
-        max_lost_frames: consecutive lost frames tolerated before the episode ends.
+        dropout: probability in [0, 0.99] that a frame is lost.
+        max_lost_frames: consecutive lost frames tolerated before the episode ends, in
+            [0, 10^6].
         render_mode: ``None``, ``"rgb_array"`` or ``"depth_array"`` (the scene camera), or
             ``"human"`` (a viewer window; needs a display).
         render_size: ``(width, height)`` of rendered scene frames (pixels).
@@ -168,10 +182,10 @@ class ServoEnv(gym.Env):
         self.action_scale = validate.vector(
             "action_scale", action_scale, (None,), 0.0, low_open=True
         )
-        self.control_period = validate.real(
-            "control_period", control_period, MIN_CONTROL_PERIOD, MAX_CONTROL_PERIOD
+        self.control_period = KWARG_BOUNDS["control_period"].real("control_period", control_period)
+        self.max_lost_frames = KWARG_BOUNDS["max_lost_frames"].integer(
+            "max_lost_frames", max_lost_frames
         )
-        self.max_lost_frames = validate.integer("max_lost_frames", max_lost_frames, 0)
         if render_mode is not None:
             validate.choice("render_mode", render_mode, self.metadata["render_modes"])
         if render_mode == "human" and not has_display():
@@ -184,7 +198,7 @@ class ServoEnv(gym.Env):
             raise ValueError(f"render_size must be two whole numbers of pixels, got {render_size}")
         self.render_mode = render_mode
         self.render_size = (int(size[0]), int(size[1]))
-        validate.real("latency", latency, 0.0, MAX_LATENCY)  # Realism checks the rest
+        KWARG_BOUNDS["latency"].real("latency", latency)  # Realism checks the rest
         self.realism = Realism(latency, dropout, self.control_period)
         self.latency, self.dropout = float(latency), float(dropout)
         # The class lists every mode (so gym.make passes "human" on); an instance, those that

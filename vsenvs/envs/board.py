@@ -18,12 +18,14 @@ import numpy as np
 
 from controllers import validate
 from controllers.geometry import exp_so3, inverse, pose, ypr_rotation
+from vsenvs.camera import INTRINSICS_ERROR
+from vsenvs.envs.base import KWARG_BOUNDS as TEMPLATE_BOUNDS
 from vsenvs.envs.base import SCENE_CAMERA, ServoEnv
 from vsenvs.robots.arm import SerialArm, SiteServo
 from vsenvs.sampling import draw_until
 from vsenvs.sensors.channel import Measurement
 from vsenvs.sensors.checkerboard import Checkerboard, keypoint_corners
-from vsenvs.sensors.devices import BoardCamera
+from vsenvs.sensors.devices import NOISE_PX, BoardCamera
 from vsenvs.sim import (
     Simulation,
     add_camera_body,
@@ -38,6 +40,7 @@ from vsenvs.sim import (
 __all__ = [
     "ACTION_SCALE",
     "CAMERA_MOUNTS",
+    "KWARG_BOUNDS",
     "BoardArmEnv",
     "hand_eye_transform",
     "mounting",
@@ -59,6 +62,25 @@ _BOARD_CENTER = np.array([0.75, 0.0, 0.002])  # board centre on the table, base 
 _CAMERA_HEIGHT = 0.5  # desired camera height above the board (m)
 _VISIBLE_MARGIN = 0.05  # start poses keep every corner this fraction of the image inside
 _MAX_START_DRAWS = 200
+#: Physical ranges of the rig's kwargs (:class:`~controllers.validate.Interval`): an image side
+#: (px, whole) from a thumbnail to 4K, a field of view from 10 deg (the smallest board fits) to
+#: a fisheye, a start within the arm's reach (about 1.3 m), a printable board square, the
+#: mounting ``hand_eye`` within 0.2 m of the flange and turned by less than 90 deg about each axis.
+IMAGE_SIDE = validate.Interval(16, 4096)
+HAND_EYE = (validate.Interval(-0.2, 0.2),) * 3 + (
+    validate.Interval(-np.pi / 2, np.pi / 2, low_open=True, high_open=True),
+) * 3
+KWARG_BOUNDS: dict[str, Any] = {
+    **TEMPLATE_BOUNDS,
+    "image_size": IMAGE_SIDE,
+    "fovy_deg": validate.Interval(10.0, 170.0),
+    "noise_px": NOISE_PX,
+    "start_translation": validate.Interval(0.0, 1.0),
+    "start_rotation": validate.Interval(0.0, np.pi),
+    "board_square": validate.Interval(0.005, 0.2),
+    "intrinsics_error": INTRINSICS_ERROR,
+    "hand_eye": HAND_EYE,
+}
 
 
 def hand_eye_transform(x: float, y: float, z: float, alpha: float, beta: float, gamma: float):
@@ -111,15 +133,15 @@ class BoardArmEnv(ServoEnv):
         **template: Any,
     ) -> None:
         self.terminate_on_success = validate.boolean("terminate_on_success", terminate_on_success)
-        size = validate.vector("image_size", image_size, (2,), 16, 4096)
+        size = IMAGE_SIDE.vector("image_size", image_size, (2,))
         if np.any(size != np.round(size)):
             raise ValueError(f"image_size must be whole numbers of pixels, got {image_size!r}")
-        fovy = validate.real("fovy_deg", fovy_deg, 1.0, 170.0)
+        fovy = KWARG_BOUNDS["fovy_deg"].real("fovy_deg", fovy_deg)
         self.start_displacement = (
-            validate.real("start_translation", start_translation, 0.0, 1.0),
-            validate.real("start_rotation", start_rotation, 0.0, np.pi),
+            KWARG_BOUNDS["start_translation"].real("start_translation", start_translation),
+            KWARG_BOUNDS["start_rotation"].real("start_rotation", start_rotation),
         )
-        square = validate.real("board_square", board_square, 0.005, 0.2)
+        square = KWARG_BOUNDS["board_square"].real("board_square", board_square)
         self.board = Checkerboard(square=square, border=square)
         self._T_board_centre = pose(np.eye(3), self.board.center)  # the mocap body in the board
         sim = _build_scene(self.board, fovy)
@@ -252,7 +274,7 @@ def mounting(hand_eye: Any) -> np.ndarray | str:
             return hand_eye
         validate.choice("hand_eye", hand_eye, [*CAMERA_MOUNTS, "random"])
         hand_eye = CAMERA_MOUNTS[hand_eye]
-    return validate.vector("hand_eye", hand_eye, (6,))
+    return validate.entries("hand_eye", hand_eye, HAND_EYE)
 
 
 def _build_scene(board: Checkerboard, fovy_deg: float) -> Simulation:

@@ -8,6 +8,8 @@ import gymnasium as gym
 import numpy as np
 
 from controllers import validate
+from vsenvs.camera import INTRINSICS_ERROR
+from vsenvs.envs.base import KWARG_BOUNDS as TEMPLATE_BOUNDS
 from vsenvs.envs.base import SCENE_CAMERA, ServoEnv
 from vsenvs.robots.cable import (
     PAPER_MOTORS,
@@ -20,10 +22,10 @@ from vsenvs.robots.cable import (
     region_violation,
 )
 from vsenvs.sensors.channel import Reading
-from vsenvs.sensors.devices import BallCamera
+from vsenvs.sensors.devices import POSITION_NOISE, BallCamera
 from vsenvs.sim import Simulation, add_light, add_scene_camera, new_spec
 
-__all__ = ["P0", "PT", "CableRobotEnv"]
+__all__ = ["KWARG_BOUNDS", "P0", "PT", "CableRobotEnv"]
 
 #: Start and target of the paper's experiment (paper 001 Section 6), m.
 P0 = np.array([0.540, 0.220, 0.459])
@@ -41,6 +43,34 @@ CAMERA_POSE_BOUND, MIN_LOOK_DISTANCE = 10.0, 1e-3
 #: Largest ``action_scale`` (rad/s per unit action, about 10,000 rpm): beyond any motor of the rig.
 MAX_ACTION_SCALE = 1000.0
 _TIMESTEP = 0.002  # s, physics step
+#: The ball's radius (m, :func:`~vsenvs.robots.cable.add_cable_robot`): a fixed ``p_start`` or
+#: ``p_ref`` keeps the ball between the floor (z = 0) and the motors' plane, this far from each.
+BALL_CLEARANCE = 0.025
+#: ``motors``: coordinates within 10 m, a common height from 0.25 m (room for the drawn points'
+#: z band [0.10, z_m - 0.10] m) to 10 m.
+MOTOR_COORDINATE, MOTOR_HEIGHT = validate.Interval(-10.0, 10.0), validate.Interval(0.25, 10.0)
+#: The physical range of each kwarg (:class:`~controllers.validate.Interval`; a tuple: per
+#: component, None where the valid region alone bounds it): a pulley from 1 mm to 10 cm; a
+#: tolerance below an eighth of the default start's 0.38 m error; noise, margin and slack far
+#: below the rig's size (under 1 m across); a damping whose settling time mass / damping lies
+#: in [5 ms, 0.5 s]; a penalty at most 100 m of error (the reward's unit); at most 10^6 motor
+#: steps per revolution (microstepped steppers have about 5e4).
+HEIGHT = validate.Interval(BALL_CLEARANCE, PAPER_MOTORS[0, 2] - BALL_CLEARANCE)
+KWARG_BOUNDS = {
+    **TEMPLATE_BOUNDS,
+    "pulley_radii": validate.Interval(0.001, 0.1),
+    "p_start": (None, None, HEIGHT),
+    "p_ref": (None, None, HEIGHT),
+    "action_scale": validate.Interval(0.0, MAX_ACTION_SCALE, low_open=True),
+    "position_noise": POSITION_NOISE,
+    "ball_damping": validate.Interval(0.1, 10.0),
+    "success_tolerance": validate.Interval(0.0, 0.05, low_open=True),
+    "region_margin": validate.Interval(0.0, 0.1),
+    "slack_tolerance": validate.Interval(0.0, 0.01),
+    "region_penalty": validate.Interval(0.0, 100.0),
+    "intrinsics_error": INTRINSICS_ERROR,
+    "motor_steps_per_rev": validate.Interval(1, 10**6),
+}
 
 
 class CableRobotEnv(ServoEnv):
@@ -122,25 +152,34 @@ class CableRobotEnv(ServoEnv):
     | --- | --- | --- |
     | ``sensor`` | ``"position"`` | ``"position"`` (true centre + noise) or ``"rgbd"`` (rendered) |
     | ``motors`` | ``PAPER_MOTORS`` | (3, 3) rows A, B, C (m), or ``"random"`` (docs/paper001.md
-    §2.3 frames) |
-    | ``pulley_radii`` | ``(0.01, 0.01, 0.01)`` | (3,) m, or ``"random"`` (uniform 8-12 mm) |
-    | ``p_start`` | ``P0`` | (3,) m, or ``"random"``; P0 = (0.540, 0.220, 0.459) |
-    | ``p_ref`` | ``PT`` | (3,) m, or ``"random"``; PT = (0.400, 0.400, 0.150) |
-    | ``control_period`` | ``0.1`` | s each action is held (10 Hz: frame, detection, command) |
-    | ``action_scale`` | ``10.0`` | rad/s per unit action, <= 1000 (``r gamma = 2``: unsaturated) |
-    | ``position_noise`` | ``0.001`` | m, standard deviation per axis of ``sensor="position"`` |
-    | ``ball_damping`` | ``1.0`` | N s/m, viscous damping of the ball on each axis |
+    §2.3 frames); coordinates in [-10, 10], height z_m in [0.25, 10] |
+    | ``pulley_radii`` | ``(0.01, 0.01, 0.01)`` | (3,) m, or ``"random"`` (uniform 8-12 mm), in
+    [0.001, 0.1] |
+    | ``p_start`` | ``P0`` | (3,) m, or ``"random"``; P0 = (0.540, 0.220, 0.459); z in [0.025, 0.64]
+    (the ball between floor and motors: [0.025, z_m - 0.025]) |
+    | ``p_ref`` | ``PT`` | (3,) m, or ``"random"``; PT = (0.400, 0.400, 0.150); z in [0.025, 0.64]
+    (the ball between floor and motors: [0.025, z_m - 0.025]) |
+    | ``control_period`` | ``0.1`` | s each action is held (10 Hz: frame, detection, command), in
+    [0.0001, 10] |
+    | ``action_scale`` | ``10.0`` | rad/s per unit action, <= 1000 (``r gamma = 2``: unsaturated),
+    in (0, 1000] |
+    | ``position_noise`` | ``0.001`` | m, standard deviation per axis of ``sensor="position"``, in
+    [0, 0.05] |
+    | ``ball_damping`` | ``1.0`` | N s/m, viscous damping of the ball on each axis, in [0.1, 10] |
     | ``camera_pose`` | ``SENSOR_POSE`` | sensor position (1.737, 0.286, 0.225), look-at (m) |
-    | ``success_tolerance`` | ``0.01`` | m on ``||e_true||`` (Section 6) |
-    | ``region_margin`` | ``0.03`` | m from the edges for drawn points |
-    | ``slack_tolerance`` | ``5e-4`` | m of slack reported as a slack cable in ``info["slack"]`` |
-    | ``max_lost_frames`` | ``3`` | frames without the ball before terminating |
-    | ``region_penalty`` | ``1.0`` | reward subtracted on leaving the region |
+    | ``success_tolerance`` | ``0.01`` | m on ``||e_true||`` (Section 6), in (0, 0.05] |
+    | ``region_margin`` | ``0.03`` | m from the edges for drawn points, in [0, 0.1] |
+    | ``slack_tolerance`` | ``5e-4`` | m of slack reported as a slack cable in ``info["slack"]``, in
+    [0, 0.01] |
+    | ``max_lost_frames`` | ``3`` | frames without the ball before terminating, in [0, 1e+06] |
+    | ``region_penalty`` | ``1.0`` | reward subtracted on leaving the region, in [0, 100] |
     | ``terminate_on_success`` | ``True`` | end the episode at the tolerance |
-    | ``intrinsics_error`` | ``0.0`` | relative error of (fx, fy, cx, cy) of the ``"rgbd"`` model |
-    | ``motor_steps_per_rev`` | ``None`` | None: ideal motors; 200: the rig's steppers (below) |
-    | ``latency`` | ``0.0`` | measurement age (s), whole control periods |
-    | ``dropout`` | ``0.0`` | probability that a frame is lost |
+    | ``intrinsics_error`` | ``0.0`` | relative error of (fx, fy, cx, cy) of the ``"rgbd"`` model,
+    in (-0.5, 0.5) |
+    | ``motor_steps_per_rev`` | ``None`` | None: ideal motors; 200: the rig's steppers (below), in
+    [1, 1e+06] |
+    | ``latency`` | ``0.0`` | measurement age (s), whole control periods, in [0, 10] |
+    | ``dropout`` | ``0.0`` | probability that a frame is lost, in [0, 0.99] |
     | ``render_mode``, ``render_size`` | ``None, (640, 480)`` | scene camera mode, (width, height) |
 
     Fixed ``p_start`` and ``p_ref`` outside the valid region raise at construction (with
@@ -163,6 +202,8 @@ class CableRobotEnv(ServoEnv):
 
     * v0: initial version.
     """
+
+    KWARG_BOUNDS = KWARG_BOUNDS
 
     def __init__(
         self,
@@ -187,8 +228,11 @@ class CableRobotEnv(ServoEnv):
     ) -> None:
         self._motors = _choice(motors, "motors", (3, 3))
         self._radii = _choice(pulley_radii, "pulley_radii", (3,))
-        if not isinstance(self._radii, str) and np.any(self._radii <= 0):
-            raise ValueError(f"pulley_radii must be positive (m), got {self._radii}")
+        if not isinstance(self._radii, str):
+            KWARG_BOUNDS["pulley_radii"].vector("pulley_radii", self._radii, (3,))
+        if not isinstance(self._motors, str):
+            MOTOR_COORDINATE.vector("motors", self._motors, (3, 3))
+            MOTOR_HEIGHT.real("motors height z_m", self._motors[0, 2])
         self._p_start = _choice(p_start, "p_start", (3,))
         self._p_ref = _choice(p_ref, "p_ref", (3,))
         if not isinstance(self._motors, str):  # fixed motors: check the fixed points now
@@ -196,18 +240,21 @@ class CableRobotEnv(ServoEnv):
             for name, point in (("p_start", self._p_start), ("p_ref", self._p_ref)):
                 if not isinstance(point, str):
                     _inside_region(point, name, self._motors)
-        self.success_tolerance = validate.real(
-            "success_tolerance", success_tolerance, 0.0, low_open=True
+        bounds = KWARG_BOUNDS
+        self.success_tolerance = bounds["success_tolerance"].real(
+            "success_tolerance", success_tolerance
         )
-        self.region_margin = validate.real("region_margin", region_margin, 0.0)
-        self.slack_tolerance = validate.real("slack_tolerance", slack_tolerance, 0.0)
-        self.region_penalty = validate.real("region_penalty", region_penalty, 0.0)
+        self.region_margin = bounds["region_margin"].real("region_margin", region_margin)
+        self.slack_tolerance = bounds["slack_tolerance"].real("slack_tolerance", slack_tolerance)
+        self.region_penalty = bounds["region_penalty"].real("region_penalty", region_penalty)
         self.terminate_on_success = validate.boolean("terminate_on_success", terminate_on_success)
-        scale = validate.real("action_scale", action_scale, 0.0, MAX_ACTION_SCALE, low_open=True)
-        damping = validate.real("ball_damping", ball_damping, 0.0)
+        scale = bounds["action_scale"].real("action_scale", action_scale)
+        damping = bounds["ball_damping"].real("ball_damping", ball_damping)
         sim = Simulation(_scene(_camera_pose(camera_pose), damping))
         if motor_steps_per_rev is not None:
-            motor_steps_per_rev = validate.integer("motor_steps_per_rev", motor_steps_per_rev, 1)
+            motor_steps_per_rev = bounds["motor_steps_per_rev"].integer(
+                "motor_steps_per_rev", motor_steps_per_rev
+            )
         self.motor_steps_per_rev = motor_steps_per_rev
         self.plant = CableRobot(sim, scale, motor_steps_per_rev)
         # The sensor is fixed in the world: its intrinsics and known extrinsics are constants.
@@ -323,6 +370,8 @@ def _inside_region(point: np.ndarray, name: str, motors: np.ndarray) -> np.ndarr
     violation = region_violation(point, motors)
     if violation is not None:
         raise ValueError(f"{name} = {point} is outside the valid region of the motors: {violation}")
+    height = validate.Interval(BALL_CLEARANCE, motors[0, 2] - BALL_CLEARANCE)
+    validate.entries(name, point, (None, None, height))  # the ball between floor and motors
     return point.copy()
 
 

@@ -12,14 +12,19 @@ from typing import Any
 import numpy as np
 
 from controllers import validate
+from vsenvs.envs.cable_robot import KWARG_BOUNDS as CABLE_BOUNDS
 from vsenvs.envs.cable_robot import CableRobotEnv
 from vsenvs.robots.cable import PAPER_MOTORS, region_violation
 
-__all__ = ["PATH_CENTRE", "CableRobotTrackingEnv", "CircularReference"]
+__all__ = ["KWARG_BOUNDS", "PATH_CENTRE", "CableRobotTrackingEnv", "CircularReference"]
 
 #: Centre of the default path (m): near the centroid of the paper's motor triangle, 16 cm or
 #: more from every edge, halfway up.
 PATH_CENTRE = np.array([0.55, 0.30, 0.30])
+#: ``path_radius`` (m: the default centre is 16 cm from every edge, so 0.1 m keeps the circle
+#: inside the default 3 cm margin) and ``path_period`` (s per lap).
+PATH_RADIUS, PATH_PERIOD = validate.Interval(0.0, 0.1), validate.Interval(1.0, 1e4)
+KWARG_BOUNDS = {**CABLE_BOUNDS, "path_radius": PATH_RADIUS, "path_period": PATH_PERIOD}
 _PATH_CHECKS = 72  # points of the circle checked against the valid region (every 5 deg)
 
 
@@ -32,8 +37,8 @@ class CircularReference:
     """
 
     def __init__(self, radius: float, period: float) -> None:
-        self.radius = validate.real("path_radius", radius, 0.0, 1.0)
-        self.period = validate.real("path_period", period, 1.0, 1e4)
+        self.radius = PATH_RADIUS.real("path_radius", radius)
+        self.period = PATH_PERIOD.real("path_period", period)
         self._centre = np.zeros(3)
         self._time = 0.0
 
@@ -102,17 +107,20 @@ class CableRobotTrackingEnv(CableRobotEnv):
 
     | kwarg | default | meaning |
     | --- | --- | --- |
-    | ``path_radius`` | ``0.05`` | m, in [0, 1]; the circle must stay ``region_margin`` inside |
-    | ``path_period`` | ``60.0`` | s per lap, in [1, 1e4] |
-    | ``p_ref`` | ``PATH_CENTRE`` | (3,) m: the circle's centre (or ``"random"``) |
-    | ``p_start`` | ``None`` | (3,) m; None: the path's first point |
-    | ``success_tolerance`` | ``0.01`` | m on ``||e_true||`` |
+    | ``path_radius`` | ``0.05`` | m, in [0, 0.1]; the circle must stay ``region_margin`` inside |
+    | ``path_period`` | ``60.0`` | s per lap, in [1, 10000] |
+    | ``p_ref`` | ``PATH_CENTRE`` | (3,) m: the circle's centre (or ``"random"``); z in
+    [0.025, 0.64] |
+    | ``p_start`` | ``None`` | (3,) m; None: the path's first point; z in [0.025, 0.64] |
+    | ``success_tolerance`` | ``0.01`` | m on ``||e_true||``, in (0, 0.05] |
     | ``terminate_on_success`` | ``False`` | must stay False |
 
     ## Version History
 
     * v1: initial version (the suite's v1 streams: docs/architecture.md).
     """
+
+    KWARG_BOUNDS = KWARG_BOUNDS
 
     def __init__(
         self,
@@ -126,9 +134,12 @@ class CableRobotTrackingEnv(CableRobotEnv):
         if terminate_on_success is not False:
             raise ValueError("terminate_on_success must be False: success never ends tracking")
         reference = CircularReference(path_radius, path_period)
-        motors, margin = kwargs.get("motors", PAPER_MOTORS), kwargs.get("region_margin", 0.03)
+        motors = kwargs.get("motors", PAPER_MOTORS)
+        margin = CABLE_BOUNDS["region_margin"].real(
+            "region_margin", kwargs.get("region_margin", 0.03)
+        )
         if not isinstance(p_ref, str):
-            p_ref = validate.vector("p_ref", p_ref, (3,))
+            p_ref = validate.entries("p_ref", p_ref, CABLE_BOUNDS["p_ref"])
             if not isinstance(motors, str):  # a fixed path: checked now, else at each reset
                 reference.check(p_ref, validate.vector("motors", motors, (3, 3)), margin)
         if p_start is None:  # the path's first point (a drawn centre: a drawn start)

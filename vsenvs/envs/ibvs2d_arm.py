@@ -16,10 +16,15 @@ import numpy as np
 from controllers import validate
 from vsenvs.camera import transform_points
 from vsenvs.envs.board import ACTION_SCALE, BoardArmEnv, hand_eye_transform, mounting
+from vsenvs.envs.board import KWARG_BOUNDS as BOARD_BOUNDS
 from vsenvs.sensors.channel import Measurement, Reading
 
-__all__ = ["IBVS2DArmEnv"]
+__all__ = ["KWARG_BOUNDS", "IBVS2DArmEnv"]
 
+#: ``success_tolerance`` (px): at most 10 px, far below the smallest largest-corner error a
+#: default start draws (a 0.2 m, 0.35 rad displacement: 63 px, the least of 150 seeded resets).
+SUCCESS_TOLERANCE = validate.Interval(0.0, 10.0, low_open=True)
+KWARG_BOUNDS = {**BOARD_BOUNDS, "success_tolerance": SUCCESS_TOLERANCE}
 #: Bound of a normalised image coordinate (a 60 deg field of view spans about +-0.7).
 FEATURE_BOUND = 5.0
 #: Bound of a depth estimate (m): the arm reaches about 1.3 m.
@@ -81,19 +86,23 @@ class IBVS2DArmEnv(BoardArmEnv):
     | kwarg | default | meaning |
     | --- | --- | --- |
     | ``sensor`` | ``"keypoints"`` | ``"keypoints"`` or ``"image"`` (as PBVSArm) |
-    | ``hand_eye`` | ``"CAM-a"`` | the calibrated mounting: name or ``(x, y, z, a, b, g)`` |
-    | ``control_period`` | ``0.15`` | s |
-    | ``max_lost_frames`` | ``3`` | frames |
+    | ``hand_eye`` | ``"CAM-a"`` | the calibrated mounting: name or ``(x, y, z, a, b, g)``, in
+    [-0.2, 0.2] x [-0.2, 0.2] x [-0.2, 0.2] x (-1.5708, 1.5708) x (-1.5708, 1.5708) x (-1.5708,
+    1.5708) |
+    | ``control_period`` | ``0.15`` | s, in [0.0001, 10] |
+    | ``max_lost_frames`` | ``3`` | frames, in [0, 1e+06] |
     | ``terminate_on_success`` | ``True`` | |
-    | ``success_tolerance`` | ``0.5`` | px, every corner |
-    | ``image_size`` | ``(1280, 1024)`` | sensor pixels |
-    | ``fovy_deg`` | ``60.0`` | vertical field of view (deg) |
-    | ``noise_px`` | ``0.3`` | keypoint noise (px) |
-    | ``start_translation``, ``start_rotation`` | ``0.2, 0.35`` | initial error (m, rad) |
-    | ``board_square`` | ``0.04`` | square = border width (m) |
-    | ``intrinsics_error`` | ``0.0`` | relative error of (fx, fy, cx, cy) of the perception |
-    | ``latency`` | ``0.0`` | measurement age (s), whole control periods |
-    | ``dropout`` | ``0.0`` | probability that a frame is lost |
+    | ``success_tolerance`` | ``0.5`` | px, every corner, in (0, 10] |
+    | ``image_size`` | ``(1280, 1024)`` | sensor pixels, in [16, 4096] |
+    | ``fovy_deg`` | ``60.0`` | vertical field of view (deg), in [10, 170] |
+    | ``noise_px`` | ``0.3`` | keypoint noise (px), in [0, 10] |
+    | ``start_translation``, ``start_rotation`` | ``0.2, 0.35`` | initial error (m, rad),
+    start_translation: in [0, 1]; start_rotation: in [0, 3.14159] |
+    | ``board_square`` | ``0.04`` | square = border width (m), in [0.005, 0.2] |
+    | ``intrinsics_error`` | ``0.0`` | relative error of (fx, fy, cx, cy) of the perception, in
+    (-0.5, 0.5) |
+    | ``latency`` | ``0.0`` | measurement age (s), whole control periods, in [0, 10] |
+    | ``dropout`` | ``0.0`` | probability that a frame is lost, in [0, 0.99] |
     | ``render_mode``, ``render_size`` | ``None, (640, 480)`` | scene camera mode, (width, height) |
 
     With ``intrinsics_error`` the image is made with the true camera and normalised (and PnP
@@ -107,6 +116,8 @@ class IBVS2DArmEnv(BoardArmEnv):
     * v0: initial version.
     """
 
+    KWARG_BOUNDS = KWARG_BOUNDS
+
     def __init__(
         self,
         hand_eye: str | tuple[float, ...] = "CAM-a",
@@ -116,9 +127,7 @@ class IBVS2DArmEnv(BoardArmEnv):
         vector = mounting(hand_eye)
         if isinstance(vector, str):
             raise ValueError("hand_eye must be a calibrated mounting, not 'random'")
-        self.success_tolerance = validate.real(
-            "success_tolerance", success_tolerance, 0.0, low_open=True
-        )
+        self.success_tolerance = SUCCESS_TOLERANCE.real("success_tolerance", success_tolerance)
         H = hand_eye_transform(*vector)
         super().__init__("camera", H, ACTION_SCALE, **kwargs)
         self.n_points = n = self.board.cols * self.board.rows

@@ -18,9 +18,10 @@ import numpy as np
 
 from controllers import validate
 from controllers.geometry import exp_so3, inverse, norm, pose, principal_axes
-from vsenvs.camera import CameraModel, transform_points
+from vsenvs.camera import INTRINSICS_ERROR, CameraModel, transform_points
+from vsenvs.envs.base import KWARG_BOUNDS as TEMPLATE_BOUNDS
 from vsenvs.envs.base import SCENE_CAMERA, ServoEnv
-from vsenvs.envs.target_motion import ScriptedObjectMotion
+from vsenvs.envs.target_motion import MOTION_AMPLITUDE, MOTION_SPEED, ScriptedObjectMotion
 from vsenvs.robots.camera_devices import (
     CAMERA,
     VELOCITY_LIMIT_RULES,
@@ -28,7 +29,7 @@ from vsenvs.robots.camera_devices import (
     device_spec,
 )
 from vsenvs.sensors.channel import Reading
-from vsenvs.sensors.devices import PointCamera
+from vsenvs.sensors.devices import DEPTH_NOISE, PointCamera
 from vsenvs.sensors.markers import marker_colors
 from vsenvs.sim import (
     Simulation,
@@ -38,7 +39,7 @@ from vsenvs.sim import (
     add_table,
 )
 
-__all__ = ["FEATURE_PRESETS", "IBVS3DEnv", "IBVS3DTrackingEnv"]
+__all__ = ["FEATURE_PRESETS", "KWARG_BOUNDS", "IBVS3DEnv", "IBVS3DTrackingEnv"]
 
 #: Target feature sets ``s*`` (n, 3) in the goal camera frame (m), docs/paper002.md §3.4: "box" is
 # set B : (6 points in a 15 cm box centred at 0.4 m depth, seed 3), "rectangle" set A (coplanar 12 x
@@ -57,6 +58,31 @@ FEATURE_BOUND = 10.0  # m: bound of the feature observation (the scene is about 
 #: Upper bound of ``max_linear_speed`` (m/s) and ``max_angular_speed`` (rad/s): far above the
 #: iiwa's Cartesian reach at ``q_dot_M`` and above any useful ideal-device speed for a 1 m scene.
 MAX_SPEED = 10.0
+#: ``success_tolerance`` (m): at most the 2 mm of 002 §V, below the smallest e_M a default start
+#: draws (2.65 mm: 5 deg and a 3.7 cm translation cancelling the box's centroid motion).
+SUCCESS_TOLERANCE = validate.Interval(0.0, 0.002, low_open=True)
+#: ``target_features``: markers at least two radii apart (two equal points are one marker),
+#: at most 45 of them (their hues stay 8 deg apart, :mod:`vsenvs.sensors.markers`).
+MIN_FEATURE_DISTANCE, MAX_FEATURES = 2 * MARKER_RADIUS, 45
+#: The physical range of each kwarg (:class:`~controllers.validate.Interval`; a tuple: per
+#: component): a start within the observation's 10 m, a joint speed up to the iiwa 7's fastest
+#: joint (180 deg/s), the ideal device's speeds in (0, 10].
+KWARG_BOUNDS = {
+    **TEMPLATE_BOUNDS,
+    "initial_rotation_deg": validate.Interval(0.0, 180.0),
+    "initial_translation": validate.Interval(-FEATURE_BOUND, FEATURE_BOUND),
+    "depth_noise": DEPTH_NOISE,
+    "max_linear_speed": validate.Interval(0.0, MAX_SPEED, low_open=True),
+    "max_angular_speed": validate.Interval(0.0, MAX_SPEED, low_open=True),
+    "joint_speed_limit": validate.Interval(0.0, np.pi, low_open=True),
+    "success_tolerance": SUCCESS_TOLERANCE,
+    "intrinsics_error": INTRINSICS_ERROR,
+}
+TRACKING_BOUNDS = {
+    **KWARG_BOUNDS,
+    "motion_amplitude": MOTION_AMPLITUDE,
+    "motion_speed": MOTION_SPEED,
+}
 
 
 class IBVS3DEnv(ServoEnv):
@@ -115,24 +141,27 @@ class IBVS3DEnv(ServoEnv):
     | --- | --- | --- |
     | ``robot`` | ``"iiwa7"`` | ``"iiwa7"`` or ``"ideal"`` |
     | ``sensor`` | ``"points"`` | ``"points"`` or ``"rgbd"`` (below) |
-    | ``target_features`` | ``"box"`` | ``s*`` (n, 3) m, within 10 m, or a preset name |
-    | ``initial_rotation_deg`` | ``None`` | theta0 (deg); None: U(5, 30) deg |
+    | ``target_features`` | ``"box"`` | ``s*`` (n, 3) m, within 10 m, or a preset name; 3 to 45
+    points, each pair at least 0.012 m apart (one marker each) |
+    | ``initial_rotation_deg`` | ``None`` | theta0 (deg); None: U(5, 30) deg, in [0, 180] |
     | ``initial_axis`` | ``"random"`` | r0 |
-    | ``initial_translation`` | ``None`` | p0 (m); None: random direction, 2-8 cm |
+    | ``initial_translation`` | ``None`` | p0 (m); None: random direction, 2-8 cm, in [-10, 10] |
     | ``check_visibility`` | ``True`` | ``"points"``: see only points in the image (below) |
-    | ``control_period`` | ``0.05`` | T (s) |
-    | ``depth_noise`` | ``0.01`` | relative depth noise of ``"points"`` |
+    | ``control_period`` | ``0.05`` | T (s), in [0.0001, 10] |
+    | ``depth_noise`` | ``0.01`` | relative depth noise of ``"points"``, in [0, 1) |
     | ``max_linear_speed`` | ``0.1`` | v^M of the ideal device, v0 (m/s), in (0, 10] |
     | ``max_angular_speed`` | ``0.75`` | w^M of the ideal device, w0 (rad/s), in (0, 10] |
-    | ``joint_speed_limit`` | ``1.0`` | ``q_dot_M`` (rad/s), the FRI set-up of 002 §V-A |
+    | ``joint_speed_limit`` | ``1.0`` | ``q_dot_M`` (rad/s), the FRI set-up of 002 §V-A, in (0,
+    3.14159] |
     | ``velocity_limit_rule`` | ``"nominal"`` | iiwa limits (below): nominal, joint, svd, paper |
     | ``min_visible_points`` | ``None`` | fewer points in view end the episode; None: n |
-    | ``success_tolerance`` | ``0.002`` | e_M tolerance (m) |
+    | ``success_tolerance`` | ``0.002`` | e_M tolerance (m), in (0, 0.002] |
     | ``terminate_on_success`` | ``True`` | end the episode at success |
-    | ``max_lost_frames`` | ``0`` | consecutive lost frames tolerated (below) |
-    | ``intrinsics_error`` | ``0.0`` | relative error of (fx, fy, cx, cy) of the back-projection |
-    | ``latency`` | ``0.0`` | measurement age (s), whole control periods |
-    | ``dropout`` | ``0.0`` | probability that a frame is lost |
+    | ``max_lost_frames`` | ``0`` | consecutive lost frames tolerated (below), in [0, 1e+06] |
+    | ``intrinsics_error`` | ``0.0`` | relative error of (fx, fy, cx, cy) of the back-projection, in
+    (-0.5, 0.5) |
+    | ``latency`` | ``0.0`` | measurement age (s), whole control periods, in [0, 10] |
+    | ``dropout`` | ``0.0`` | probability that a frame is lost, in [0, 0.99] |
     | ``render_mode``, ``render_size`` | ``None, (640, 480)`` | scene camera mode, (width, height) |
 
     A frame with fewer than ``min_visible_points`` points seen (or dropped) is lost; the
@@ -168,6 +197,8 @@ class IBVS3DEnv(ServoEnv):
     * v0: initial version.
     """
 
+    KWARG_BOUNDS = KWARG_BOUNDS
+
     def __init__(
         self,
         robot: str = "iiwa7",
@@ -190,9 +221,10 @@ class IBVS3DEnv(ServoEnv):
         intrinsics_error: float = 0.0,
         **kwargs: Any,
     ) -> None:
+        bounds = KWARG_BOUNDS
         nominal = (
-            validate.real("max_linear_speed", max_linear_speed, 0.0, MAX_SPEED, low_open=True),
-            validate.real("max_angular_speed", max_angular_speed, 0.0, MAX_SPEED, low_open=True),
+            bounds["max_linear_speed"].real("max_linear_speed", max_linear_speed),
+            bounds["max_angular_speed"].real("max_angular_speed", max_angular_speed),
         )
         self.robot = validate.choice("robot", robot, ("iiwa7", "ideal"))
         self.rule = validate.choice(
@@ -201,25 +233,25 @@ class IBVS3DEnv(ServoEnv):
         self.target_features = _target(target_features)
         self.n_points = n = len(self.target_features)
         if initial_rotation_deg is not None:
-            initial_rotation_deg = validate.real(
-                "initial_rotation_deg", initial_rotation_deg, 0, 180
+            initial_rotation_deg = bounds["initial_rotation_deg"].real(
+                "initial_rotation_deg", initial_rotation_deg
             )
         self.initial_rotation_deg = initial_rotation_deg
         self.initial_axis = _axis(initial_axis)
         axes = principal_axes(self.target_features)  # the undesired equilibria's, Eq. (27c)
         self._named_axes = {"ra": axes[0], "rb": axes[1], "rab": axes[0] + axes[1]}
         if initial_translation is not None:
-            initial_translation = validate.vector("initial_translation", initial_translation, (3,))
+            initial_translation = bounds["initial_translation"].vector(
+                "initial_translation", initial_translation, (3,)
+            )
         self.initial_translation = initial_translation
         self.min_visible_points = (
             n
             if min_visible_points is None
             else validate.integer("min_visible_points", min_visible_points, 3, n)
         )
-        qdot_max = validate.real("joint_speed_limit", joint_speed_limit, 0.0, low_open=True)
-        self.success_tolerance = validate.real(
-            "success_tolerance", success_tolerance, 0.0, low_open=True
-        )
+        qdot_max = bounds["joint_speed_limit"].real("joint_speed_limit", joint_speed_limit)
+        self.success_tolerance = SUCCESS_TOLERANCE.real("success_tolerance", success_tolerance)
         self.terminate_on_success = validate.boolean("terminate_on_success", terminate_on_success)
         self.colors = marker_colors(n)
         sim = Simulation(_scene(self.robot, self.target_features, self.colors))
@@ -375,15 +407,18 @@ class IBVS3DTrackingEnv(IBVS3DEnv):
 
     | kwarg | default | meaning |
     | --- | --- | --- |
-    | ``motion_amplitude`` | ``(0.1, 0.35)`` | (m, rad) of the translations and rotations |
-    | ``motion_speed`` | ``1.0`` | rate factor (the script lasts 43 s at speed 1) |
-    | ``initial_rotation_deg`` | ``3.0`` | theta0 (deg) |
-    | ``initial_translation`` | ``(0.0, 0.0, 0.01)`` | p0 (m) |
+    | ``motion_amplitude`` | ``(0.1, 0.35)`` | (m, rad) of the translations and rotations, in [0, 1]
+    x [0, 3.14159] |
+    | ``motion_speed`` | ``1.0`` | rate factor (the script lasts 43 s at speed 1), in [0.1, 10] |
+    | ``initial_rotation_deg`` | ``3.0`` | theta0 (deg), in [0, 180] |
+    | ``initial_translation`` | ``(0.0, 0.0, 0.01)`` | p0 (m), in [-10, 10] |
 
     ## Version History
 
     * v0: initial version.
     """
+
+    KWARG_BOUNDS = TRACKING_BOUNDS
 
     def __init__(
         self,
@@ -424,6 +459,16 @@ def _target(value: str | np.ndarray) -> np.ndarray:
         raise ValueError(f"target_features must have shape (n >= 3, 3), got {points.shape}")
     if np.any(points[:, 2] <= 0):
         raise ValueError("target_features must be finite points in front of the goal camera")
+    if len(points) > MAX_FEATURES:
+        raise ValueError(
+            f"target_features must hold at most {MAX_FEATURES} points, got {len(points)}"
+        )
+    gaps = np.linalg.norm(points[:, None] - points[None], axis=-1)[np.triu_indices(len(points), 1)]
+    if gaps.min() < MIN_FEATURE_DISTANCE:
+        raise ValueError(
+            f"target_features must be points at least {MIN_FEATURE_DISTANCE} m apart (one "
+            f"marker each), closest pair {gaps.min():.3g} m"
+        )
     if np.linalg.matrix_rank(points[1:] - points[0], tol=1e-6) < 2:
         raise ValueError("target_features must hold 3 non-collinear points (rank L(s*) = 6)")
     return points

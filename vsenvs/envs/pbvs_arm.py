@@ -29,11 +29,13 @@ from vsenvs.envs.board import (
     ACTION_SCALE,
     CAMERA,
     CAMERA_MOUNTS,
+    HAND_EYE,
     BoardArmEnv,
     hand_eye_transform,
     mounting,
     random_displacement,
 )
+from vsenvs.envs.board import KWARG_BOUNDS as BOARD_BOUNDS
 from vsenvs.sampling import draw_until
 from vsenvs.sensors.channel import Measurement, Reading
 
@@ -69,6 +71,31 @@ SCENARIOS = {
 #: The error coordinates ``y`` the observation can use (docs/paper000.md §1.4).
 ERROR_COORDINATES = ("log", "euler")
 _MAX_DRAWS = 200
+#: ``tolerance`` (m, rad): at most a quarter of the default start error, exactly 0.2 m and 0.35
+#: rad at every reset (``start_translation``, ``start_rotation``), so no default start succeeds.
+TOLERANCE = (
+    validate.Interval(0.0, 0.05, low_open=True),
+    validate.Interval(0.0, 0.1, low_open=True),
+)
+#: ``hand_eye_bounds`` rows: angles (rad) as the MFPT prior needs, translations (m) as ``hand_eye``.
+HAND_EYE_BOUNDS = (HAND_EYE[3], HAND_EYE[0])
+#: The tracking motion: a displacement that keeps the board in view, at most ten random ones per
+#: second, a continuous motion at most twice the arm's action scale (0.5 m/s, 1 rad/s), periods
+#: from 1 s to about 3 h.
+DISPLACEMENT = (validate.Interval(0.0, 0.2), validate.Interval(0.0, 0.5))
+TARGET_SPEED = (validate.Interval(0.0, 0.5), validate.Interval(0.0, 1.0))
+KWARG_BOUNDS = {
+    **BOARD_BOUNDS,
+    "tolerance": TOLERANCE,
+    "hand_eye_bounds": HAND_EYE_BOUNDS,
+}
+TRACKING_BOUNDS = {
+    **KWARG_BOUNDS,
+    "displacement": DISPLACEMENT,
+    "displacement_rate": validate.Interval(0.0, 10.0),
+    "target_speed": TARGET_SPEED,
+    "target_period": validate.Interval(1.0, 1e4),
+}
 #: Bound of the observation ``y`` per component: |y_t| (m, beyond the arm's reach), |y_r| (rad).
 _Y_BOUND = np.array([4.0] * 3 + [np.pi] * 3, dtype=np.float32)
 
@@ -146,20 +173,26 @@ class PBVSArmEnv(BoardArmEnv):
     | kwarg | default | meaning |
     | --- | --- | --- |
     | ``sensor`` | ``"keypoints"`` | ``"keypoints"`` or ``"image"`` (below) |
-    | ``hand_eye`` | ``"CAM-a"`` | ``"CAM-a"``, ``"CAM-b"``, ``(x, y, z, a, b, g)``, ``"random"`` |
-    | ``hand_eye_bounds`` | ``(RPY_BOUNDS["RPY-b"], XYZ_BOUNDS["XYZ-a"])`` | rad, m: the prior |
-    | ``control_period`` | ``0.15`` | s |
-    | ``max_lost_frames`` | ``3`` | frames |
+    | ``hand_eye`` | ``"CAM-a"`` | ``"CAM-a"``, ``"CAM-b"``, ``(x, y, z, a, b, g)``, ``"random"``,
+    in [-0.2, 0.2] x [-0.2, 0.2] x [-0.2, 0.2] x (-1.5708, 1.5708) x (-1.5708, 1.5708) x (-1.5708,
+    1.5708) |
+    | ``hand_eye_bounds`` | ``(RPY_BOUNDS["RPY-b"], XYZ_BOUNDS["XYZ-a"])`` | rad, m: the prior, in
+    (-1.5708, 1.5708) x [-0.2, 0.2] |
+    | ``control_period`` | ``0.15`` | s, in [0.0001, 10] |
+    | ``max_lost_frames`` | ``3`` | frames, in [0, 1e+06] |
     | ``terminate_on_success`` | ``True`` | |
-    | ``tolerance`` | ``(0.001, 0.01)`` | m, rad |
-    | ``image_size`` | ``(1280, 1024)`` | sensor pixels (the paper's camera) |
-    | ``fovy_deg`` | ``60.0`` | vertical field of view (deg) |
-    | ``noise_px`` | ``0.3`` | keypoint noise (px) |
-    | ``start_translation``, ``start_rotation`` | ``0.2, 0.35`` | initial error (m, rad) |
-    | ``board_square`` | ``0.04`` | square = border width (m): a 0.48 x 0.36 m board |
-    | ``intrinsics_error`` | ``0.0`` | relative error of (fx, fy, cx, cy) of the PnP camera model |
-    | ``latency`` | ``0.0`` | measurement age (s), whole control periods |
-    | ``dropout`` | ``0.0`` | probability that a frame is lost |
+    | ``tolerance`` | ``(0.001, 0.01)`` | m, rad, in (0, 0.05] x (0, 0.1] |
+    | ``image_size`` | ``(1280, 1024)`` | sensor pixels (the paper's camera), in [16, 4096] |
+    | ``fovy_deg`` | ``60.0`` | vertical field of view (deg), in [10, 170] |
+    | ``noise_px`` | ``0.3`` | keypoint noise (px), in [0, 10] |
+    | ``start_translation``, ``start_rotation`` | ``0.2, 0.35`` | initial error (m, rad),
+    start_translation: in [0, 1]; start_rotation: in [0, 3.14159] |
+    | ``board_square`` | ``0.04`` | square = border width (m): a 0.48 x 0.36 m board, in [0.005,
+    0.2] |
+    | ``intrinsics_error`` | ``0.0`` | relative error of (fx, fy, cx, cy) of the PnP camera model,
+    in (-0.5, 0.5) |
+    | ``latency`` | ``0.0`` | measurement age (s), whole control periods, in [0, 10] |
+    | ``dropout`` | ``0.0`` | probability that a frame is lost, in [0, 0.99] |
     | ``render_mode``, ``render_size`` | ``None, (640, 480)`` | scene camera mode, (width, height) |
     | ``error_coordinates`` | ``"log"`` | ``"log"`` (``y`` above) or ``"euler"`` (Eq. (15)) |
 
@@ -197,6 +230,8 @@ class PBVSArmEnv(BoardArmEnv):
     * v0: initial version.
     """
 
+    KWARG_BOUNDS = KWARG_BOUNDS
+
     def __init__(
         self,
         hand_eye: str | tuple[float, ...] = "CAM-a",
@@ -215,7 +250,7 @@ class PBVSArmEnv(BoardArmEnv):
         vector = mounting(hand_eye)
         if not isinstance(vector, str):
             _warn_outside(vector, self.hand_eye_bounds)
-        self.tolerance = tuple(validate.vector("tolerance", tolerance, (2,), 0.0, low_open=True))
+        self.tolerance = tuple(validate.entries("tolerance", tolerance, TOLERANCE))
         H = vector if isinstance(vector, str) else hand_eye_transform(*vector)
         super().__init__("flange", H, ACTION_SCALE, **kwargs)
         self.tolerance = (float(self.tolerance[0]), float(self.tolerance[1]))
@@ -318,18 +353,23 @@ class PBVSArmTrackingEnv(PBVSArmEnv):
 
     | kwarg | default | meaning |
     | --- | --- | --- |
-    | ``tolerance`` | ``(0.001, 0.001)`` | m, rad (000 §5 tracking) |
+    | ``tolerance`` | ``(0.001, 0.001)`` | m, rad (000 §5 tracking), in (0, 0.05] x (0, 0.1] |
     | ``terminate_on_success`` | ``False`` | |
-    | ``displacement`` | ``(0.05, 0.1)`` | board displacement size (m, rad) |
-    | ``displacement_rate`` | ``0.02`` | random displacements per second (besides on success) |
-    | ``target_speed`` | ``(0.0, 0.0)`` | bound of the continuous board motion (m/s, rad/s) |
-    | ``target_period`` | ``20.0`` | period of the continuous motion (s) |
+    | ``displacement`` | ``(0.05, 0.1)`` | board displacement size (m, rad), in [0, 0.2] x [0, 0.5]
+    |
+    | ``displacement_rate`` | ``0.02`` | random displacements per second (besides on success), in
+    [0, 10] |
+    | ``target_speed`` | ``(0.0, 0.0)`` | bound of the continuous board motion (m/s, rad/s), in [0,
+    0.5] x [0, 1] |
+    | ``target_period`` | ``20.0`` | period of the continuous motion (s), in [1, 10000] |
     | ``displace_on_success`` | ``True`` | displace the board whenever the tolerance is met |
 
     ## Version History
 
     * v0: initial version.
     """
+
+    KWARG_BOUNDS = TRACKING_BOUNDS
 
     def __init__(
         self,
@@ -368,12 +408,14 @@ class BoardMotion:
         target_period: float,
         displace_on_success: bool,
     ) -> None:
-        d = validate.vector("displacement", displacement, (2,), 0.0)
+        d = validate.entries("displacement", displacement, DISPLACEMENT)
         self.displacement = (float(d[0]), float(d[1]))
-        self.displacement_rate = validate.real("displacement_rate", displacement_rate, 0.0)
-        v = validate.vector("target_speed", target_speed, (2,), 0.0)
+        rate = TRACKING_BOUNDS["displacement_rate"]
+        self.displacement_rate = rate.real("displacement_rate", displacement_rate)
+        v = validate.entries("target_speed", target_speed, TARGET_SPEED)
         self.target_speed = (float(v[0]), float(v[1]))
-        self.target_period = validate.real("target_period", target_period, 0.0, low_open=True)
+        period = TRACKING_BOUNDS["target_period"]
+        self.target_period = period.real("target_period", target_period)
         self.displace_on_success = validate.boolean("displace_on_success", displace_on_success)
         self._anchor = np.eye(4)
         self._steps = 0  # control periods since the reset: the motion's clock t = steps * tau
@@ -416,8 +458,10 @@ def _check_bounds(bounds: Any) -> tuple[tuple[float, float], tuple[float, float]
         raise ValueError(
             f"hand_eye_bounds must be ((lo, hi) rad, (lo, hi) m) with lo <= hi, got {bounds!r}"
         )
-    if np.any(np.abs(b[0]) >= np.pi / 2):
-        raise ValueError(f"hand_eye_bounds angles must lie in (-pi/2, pi/2) rad, got {b[0]}")
+    for row, unit, bound in zip(
+        b, ("angles (rad)", "translations (m)"), HAND_EYE_BOUNDS, strict=True
+    ):
+        validate.entries(f"hand_eye_bounds {unit}", row, (bound, bound))
     return (float(b[0, 0]), float(b[0, 1])), (float(b[1, 0]), float(b[1, 1]))
 
 

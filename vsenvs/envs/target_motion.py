@@ -39,6 +39,12 @@ def human_like_motion(
     return pose(R, centre - R @ centre + translation)
 
 
+#: ``motion_amplitude`` (m, rad): up to the 1 m scene and a half turn; ``motion_speed``: the
+#: script from 430 s down to 4.3 s.
+MOTION_AMPLITUDE = (validate.Interval(0.0, 1.0), validate.Interval(0.0, np.pi))
+MOTION_SPEED = validate.Interval(0.1, 10.0)
+
+
 class ScriptedObjectMotion:
     """Disturbance part: the object at :func:`human_like_motion` of the episode's time, about
     the centre of its points (it draws nothing).
@@ -49,9 +55,9 @@ class ScriptedObjectMotion:
     """
 
     def __init__(self, amplitude: tuple[float, float], speed: float) -> None:
-        a = validate.vector("motion_amplitude", amplitude, (2,), 0.0)
+        a = validate.entries("motion_amplitude", amplitude, MOTION_AMPLITUDE)
         self.amplitude = (float(a[0]), float(a[1]))
-        self.speed = validate.real("motion_speed", speed, 0.0, low_open=True)
+        self.speed = MOTION_SPEED.real("motion_speed", speed)
         self._time = 0.0
 
     def start(self, env: Any, rng: np.random.Generator) -> dict[str, Any]:

@@ -28,7 +28,13 @@ import numpy as np
 
 from controllers import validate
 
-__all__ = ["Measurement", "MeasurementChannel", "Reading", "Realism", "all_seen"]
+__all__ = ["DROPOUT", "Measurement", "MeasurementChannel", "Reading", "Realism", "all_seen"]
+
+#: ``dropout``: at most 99 % of the frames lost (1 would never measure: the task is blind).
+DROPOUT = validate.Interval(0.0, 0.99)
+#: How far (in control periods) ``latency / control_period`` may be from a whole number: float
+#: rounding of ``k * control_period`` only (~1e-16 relative), not a latency of 1e-9 s.
+LATENCY_ROUNDING = 1e-9
 
 
 @dataclass(frozen=True)
@@ -70,7 +76,7 @@ class Realism:
 
     Args:
         latency: measurement age (s), a whole number of control periods, >= 0.
-        dropout: probability in [0, 1) that a frame is lost.
+        dropout: probability in [0, 0.99] that a frame is lost.
         control_period: the environment's period (s), to turn ``latency`` into steps.
     """
 
@@ -80,9 +86,10 @@ class Realism:
 
     def __post_init__(self) -> None:
         validate.real("latency", self.latency, 0.0)
-        validate.real("dropout", self.dropout, 0.0, 1.0, high_open=True)
+        DROPOUT.real("dropout", self.dropout)
         steps = self.latency / self.control_period
-        if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+        whole = round(steps)
+        if abs(steps - whole) > LATENCY_ROUNDING * max(1.0, steps) or (whole == 0 < self.latency):
             raise ValueError(
                 f"latency must be a whole number of control periods ({self.control_period} s), "
                 f"got {self.latency!r} s"

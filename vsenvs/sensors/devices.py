@@ -30,9 +30,25 @@ from vsenvs.sensors.checkerboard import (
 from vsenvs.sensors.markers import detect_markers
 from vsenvs.sim import Simulation
 
-__all__ = ["BallCamera", "BoardCamera", "CameraSensor", "PointCamera"]
+__all__ = [
+    "DEPTH_NOISE",
+    "NOISE_PX",
+    "POSITION_NOISE",
+    "BallCamera",
+    "BoardCamera",
+    "CameraSensor",
+    "PointCamera",
+]
 
 Pose = Callable[[], np.ndarray]
+#: ``noise_px`` (px): at most 10 px, under 1 % of the boards' image width and far above the
+#: sub-pixel corner noise of a real camera (0.3 px).
+NOISE_PX = validate.Interval(0.0, 10.0)
+#: ``depth_noise``: relative, below 1 so that ``1 + eps`` keeps every point in front.
+DEPTH_NOISE = validate.Interval(0.0, 1.0, high_open=True)
+#: ``position_noise`` (m): at most 5 cm, a twentieth of the cable rig (under 1 m across), 50
+#: times the paper's 1 mm.
+POSITION_NOISE = validate.Interval(0.0, 0.05)
 
 
 class CameraSensor:
@@ -83,7 +99,7 @@ class BoardCamera(CameraSensor):
     ) -> None:
         super().__init__(*camera)
         self.board, self.board_pose = board, board_pose
-        self.noise_px = validate.real("noise_px", noise_px, 0.0)
+        self.noise_px = NOISE_PX.real("noise_px", noise_px)
         self._last: np.ndarray | None = None  # the previous frame's corners ("image")
 
     def reset(self) -> None:
@@ -133,7 +149,7 @@ class PointCamera(CameraSensor):
     ) -> None:
         super().__init__(*camera)
         self.colors, self.radius, self.true_points = colors, radius, true_points
-        self.depth_noise = validate.real("depth_noise", depth_noise, 0.0, 1.0, high_open=True)
+        self.depth_noise = DEPTH_NOISE.real("depth_noise", depth_noise)
         self.check_visibility = validate.boolean("check_visibility", check_visibility)
         self._seen_as = self.camera.seen_as(self.perceived)
 
@@ -171,7 +187,7 @@ class BallCamera(CameraSensor):
         ball: Callable[[], tuple[np.ndarray, float]],
     ) -> None:
         super().__init__(*camera)
-        self.position_noise = validate.real("position_noise", position_noise, 0.0)
+        self.position_noise = POSITION_NOISE.real("position_noise", position_noise)
         self.pose, self.ball = self.sim.camera_pose(self.name), ball
 
     def __call__(self, rng: np.random.Generator) -> Measurement:
