@@ -53,6 +53,13 @@ NONSENSE = [
     ("vsenvs/CableRobot-v0", {"latency": 1e300}, ValueError, "latency"),  # was OverflowError
     ("vsenvs/IBVS3D-v0", {"control_period": 1e-300}, ValueError, "control_period"),
     ("vsenvs/PBVSArm-v0", {"fovy_deg": 2.5}, ValueError, "fovy_deg"),  # RuntimeError at reset
+    # A camera 3-7 m from the flange: named at reset before, now outside hand_eye's +-0.2 m.
+    (
+        "vsenvs/IBVS2DArm-v0",
+        {"hand_eye": (3.0, 7.0, 3.0, 0.09, 0.27, 0.09)},
+        ValueError,
+        "hand_eye",
+    ),
 ]
 
 
@@ -117,8 +124,9 @@ def test_project_leaves_inside_values_bit_identical_and_clips_the_rest():
 
 
 def test_ibvs_features_of_a_far_target_stay_in_their_box():
-    """A target 40 m away gave features of 37.8 outside the declared Box(+-10)."""
-    env = gym.make("vsenvs/IBVS3D-v0", robot="ideal", initial_translation=(0.0, 0.0, 40.0))
+    """A target 40 m away gave features of 37.8 outside the declared Box(+-10); the farthest
+    start allowed (10 m, the bound of initial_translation) still puts them beyond it."""
+    env = gym.make("vsenvs/IBVS3D-v0", robot="ideal", initial_translation=(0.0, 0.0, 10.0))
     observation, _ = env.reset(seed=0)
     assert env.observation_space.contains(observation)
     assert np.abs(observation["features"]).max() == pytest.approx(10.0)
@@ -212,7 +220,6 @@ def test_async_vector_env_works_after_the_parent_rendered():
 
 #: Starts the kwargs make impossible, found by the fuzz suite: a RuntimeError before.
 IMPOSSIBLE_STARTS = [
-    ("vsenvs/IBVS2DArm-v0", {"hand_eye": (3.0, 7.0, 3.0, 0.09, 0.27, 0.09)}, 0, "hand_eye"),
     ("vsenvs/PBVSArmTracking-v0", {"board_square": 0.08}, 1734595, "board_square"),
 ]
 
