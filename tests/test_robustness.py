@@ -220,7 +220,8 @@ def test_async_vector_env_works_after_the_parent_rendered():
 
 #: Starts the kwargs make impossible, found by the fuzz suite: a RuntimeError before.
 IMPOSSIBLE_STARTS = [
-    ("vsenvs/PBVSArmTracking-v1", {"board_square": 0.08}, 1734595, "board_square"),
+    # seed 48: the first whose start draw fails with the v1 streams (1734595 did with v0's)
+    ("vsenvs/PBVSArmTracking-v1", {"board_square": 0.08}, 48, "board_square"),
 ]
 
 
