@@ -45,6 +45,10 @@ class Interval(NamedTuple):
         )
         return f"{'(' if self.low_open else '['}{low}, {high}{')' if self.high_open else ']'}"
 
+    def contains(self, x: float) -> bool:
+        """Whether the number ``x`` lies in this interval (NaN never does)."""
+        return bool(_inside(x, *self))
+
     def real(self, name: str, value: Any) -> float:
         """:func:`real` in this interval."""
         return real(

@@ -1,7 +1,8 @@
 """Every bounded kwarg of every catalog ID (issue 22): its physical range is the class's
 ``KWARG_BOUNDS`` (one :class:`~controllers.validate.Interval` per kwarg or per component), the
 validation reads it, the Arguments table states it, values just inside build and reset, values
-just outside (and 1e308, -1e308, nan, inf) are errors naming the kwarg."""
+just outside (and 1e308, -1e308, nan, inf) are errors naming the kwarg, and every context
+feature's range lies inside the bound of the kwarg it replaces (docs/contexts.md)."""
 
 from __future__ import annotations
 
@@ -17,7 +18,9 @@ import vsenvs  # noqa: F401  (registers the IDs)
 from controllers.validate import Interval
 from vsenvs.catalog import DECLARATIONS, resolve
 from vsenvs.envs.board import CAMERA_MOUNTS
+from vsenvs.envs.cable_robot import RADIUS_FEATURES
 from vsenvs.envs.cable_tracking import PATH_CENTRE
+from vsenvs.envs.pbvs_arm import HAND_EYE_FEATURES, RPY_BOUNDS, XYZ_BOUNDS
 
 #: A numeric value to perturb where a kwarg's default is a name or None.
 BASE = {
@@ -185,3 +188,60 @@ def test_no_default_start_succeeds_at_the_largest_tolerance(env_id):
         _, info = env.reset(seed=seed)
         assert not info["is_success"], (env_id, seed)
     env.close()
+
+
+#: The cases issue 22 lists, each refused by a message naming the kwarg.
+ISSUE_CASES = [
+    ("vsenvs/CableRobot-v1", {"success_tolerance": 1e308}),  # success at reset
+    ("vsenvs/IBVS3D-v1", {"success_tolerance": 1e308}),
+    ("vsenvs/IBVS2DArm-v1", {"success_tolerance": 1e308}),
+    ("vsenvs/PBVSArm-v1", {"tolerance": (1e308, 1e308)}),
+    ("vsenvs/IBVS3D-v1", {"max_lost_frames": 10**30}),
+    ("vsenvs/PBVSArm-v1", {"noise_px": 1e308}),
+    ("vsenvs/CableRobot-v1", {"position_noise": 1e308}),
+    ("vsenvs/CableRobot-v1", {"p_ref": (0.4, 0.4, -10.0)}),
+    ("vsenvs/CableRobotTracking-v1", {"p_ref": (0.55, 0.3, -10.0)}),
+    ("vsenvs/CableRobot-v1", {"pulley_radii": (1e-12,) * 3}),
+    ("vsenvs/CableRobot-v1", {"pulley_radii": (10.0,) * 3}),
+    ("vsenvs/CableRobot-v1", {"slack_tolerance": 1e308}),
+    ("vsenvs/CableRobot-v1", {"region_penalty": 1e308}),
+    ("vsenvs/CableRobot-v1", {"ball_damping": 1e308}),
+    ("vsenvs/IBVS3D-v1", {"joint_speed_limit": 1e308}),
+    ("vsenvs/CableRobotTracking-v1", {"path_radius": 1e308}),
+    ("vsenvs/CableRobotTracking-v1", {"path_period": 1e308}),
+]
+
+
+@pytest.mark.parametrize("env_id, kwargs", ISSUE_CASES)
+def test_the_issue_cases_are_refused_at_construction_naming_the_kwarg(env_id, kwargs):
+    (name,) = kwargs
+    with pytest.raises(ValueError, match=name):
+        gym.make(env_id, **kwargs)
+
+
+def _kwarg_of(feature: str) -> tuple[str, int | None]:
+    """The kwarg (and component) a context feature replaces."""
+    if feature in RADIUS_FEATURES:
+        return "pulley_radii", None
+    if feature in HAND_EYE_FEATURES:
+        return "hand_eye", HAND_EYE_FEATURES.index(feature)
+    return feature, None
+
+
+#: The widest prior of 000 Table 1: the hand-eye features' ranges are ``hand_eye_bounds``.
+WIDEST = {"hand_eye_bounds": (RPY_BOUNDS["RPY-c"], XYZ_BOUNDS["XYZ-b"])}
+
+
+@pytest.mark.parametrize("env_id", list(DECLARATIONS))
+def test_every_context_range_lies_inside_the_bound_of_its_kwarg(env_id):
+    cls = _class(env_id)
+    widest = WIDEST if _takes(cls, "hand_eye_bounds") else {}
+    for kwargs in ({}, widest):
+        env = gym.make(env_id, **kwargs).unwrapped
+        for feature in env.context_space.features:
+            name, index = _kwarg_of(feature.name)
+            bound = cls.KWARG_BOUNDS[name]
+            part = bound if index is None else bound[index]
+            for x in (feature.low, feature.high):
+                assert part.contains(x), (env_id, feature.name, x, str(part))
+        env.close()

@@ -98,6 +98,7 @@ KWARG_BOUNDS: dict[str, validate.Interval] = {
     "latency": validate.Interval(0.0, MAX_LATENCY),
     "dropout": DROPOUT,
     "max_lost_frames": validate.Interval(0, MAX_LOST_FRAMES),
+    "render_size": validate.Interval(1, MAX_RENDER_SIDE),
 }
 #: Render modes that need no display.
 HEADLESS_RENDER_MODES = ("rgb_array", "depth_array")
@@ -157,7 +158,7 @@ class ServoEnv(gym.Env):
             [0, 10^6].
         render_mode: ``None``, ``"rgb_array"`` or ``"depth_array"`` (the scene camera), or
             ``"human"`` (a viewer window; needs a display).
-        render_size: ``(width, height)`` of rendered scene frames (pixels).
+        render_size: ``(width, height)`` of rendered scene frames (whole pixels in [1, 4096]).
         frame_ok: whether a frame's ``seen`` mask counts as a detection (default: all seen).
         context: ``None`` (the kwargs give the plant), a dict of feature values (a fixed
             plant) or one of :data:`~vsenvs.contexts.DISTRIBUTIONS` (drawn at every reset).
@@ -212,7 +213,7 @@ class ServoEnv(gym.Env):
                 "render_mode='human' needs a display (DISPLAY or WAYLAND_DISPLAY is not set); "
                 f"headless, render_mode must be one of {list(HEADLESS_RENDER_MODES)}"
             )
-        size = validate.vector("render_size", render_size, (2,), 1, MAX_RENDER_SIDE)
+        size = KWARG_BOUNDS["render_size"].vector("render_size", render_size, (2,))
         if np.any(size != np.round(size)):
             raise ValueError(f"render_size must be two whole numbers of pixels, got {render_size}")
         self.render_mode = render_mode

@@ -106,7 +106,8 @@ class IBVS2DArmEnv(BoardArmEnv):
     (-0.5, 0.5) |
     | ``latency`` | ``0.0`` | measurement age (s), whole control periods, in [0, 10] |
     | ``dropout`` | ``0.0`` | probability that a frame is lost, in [0, 0.99] |
-    | ``render_mode``, ``render_size`` | ``None, (640, 480)`` | scene camera mode, (width, height) |
+    | ``render_mode``, ``render_size`` | ``None, (640, 480)`` | scene camera mode, (width, height)
+    in [1, 4096] |
     | ``context`` | ``None`` | None, a dict or a distribution: the features win over their kwargs |
     | ``context_visible`` | ``False`` | append the context to the observation (docs/contexts.md) |
 

@@ -201,7 +201,8 @@ class PBVSArmEnv(BoardArmEnv):
     in (-0.5, 0.5) |
     | ``latency`` | ``0.0`` | measurement age (s), whole control periods, in [0, 10] |
     | ``dropout`` | ``0.0`` | probability that a frame is lost, in [0, 0.99] |
-    | ``render_mode``, ``render_size`` | ``None, (640, 480)`` | scene camera mode, (width, height) |
+    | ``render_mode``, ``render_size`` | ``None, (640, 480)`` | scene camera mode, (width, height)
+    in [1, 4096] |
     | ``error_coordinates`` | ``"log"`` | ``"log"`` (``y`` above) or ``"euler"`` (Eq. (15)) |
     | ``goal`` | ``"taught"`` | the goal of the measured ``y``: ``"taught"``, ``"metric"`` (below) |
 
