@@ -52,15 +52,16 @@ class CircularReference:
         return self._centre + self.radius * np.array([np.cos(phase), np.sin(phase), 0.0])
 
     def check(self, centre: np.ndarray, motors: np.ndarray, margin: float) -> None:
-        """ValueError naming ``path_radius`` unless the circle about ``centre`` stays ``margin``
-        m inside the valid region of ``motors``."""
+        """ValueError naming ``path_radius``, ``p_ref`` and ``motors`` unless the circle about
+        ``centre`` stays ``margin`` m inside the valid region of ``motors``."""
         for phase in np.linspace(0.0, 2.0 * np.pi, _PATH_CHECKS, endpoint=False):
             point = centre + self.radius * np.array([np.cos(phase), np.sin(phase), 0.0])
             violation = region_violation(point, motors, margin)
             if violation is not None:
                 raise ValueError(
                     f"path_radius={self.radius} m around p_ref={np.asarray(centre).tolist()} "
-                    f"leaves the valid region ({margin} m inside): {violation}"
+                    f"leaves the valid region of the motors {np.asarray(motors).tolist()} "
+                    f"({margin} m inside): {violation}"
                 )
 
     def start(self, env: CableRobotEnv, rng: np.random.Generator) -> dict[str, Any]:
