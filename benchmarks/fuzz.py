@@ -6,7 +6,10 @@ actions (``step``), ``reset`` options (``reset``) and every controller's ``predi
 (``predict``). A case must end in a valid result (finite observations inside their space,
 finite rewards, finite actions in [-1, 1]) or in a ``ValueError`` / ``TypeError`` whose message
 names the offending input (for kwargs: at construction, or at the first reset where only a
-start draw can tell); anything else, or a case slower than :data:`HANG`, is a failure. The
+start draw can tell); anything else, or a case slower than :data:`HANG`, is a failure. So are
+two accepted constructions (issue 22): a kwarg value outside its physical bound (the class's
+``KWARG_BOUNDS``, read here, not restated), and a regulation or goal task that succeeds at
+its first reset although no start kwarg (:data:`START_KWARGS`) put the start at the goal. The
 table counts the cases by suite and outcome; the failures' messages follow, and the exit
 status is 1 if there is any. The test suite runs the same strategies and checks
 derandomized (the same cases on every run, so a commit passes or fails for good); this
@@ -37,6 +40,8 @@ from hypothesis.extra import numpy as hnp
 import controllers
 import vsenvs
 from benchmarks import command_parser
+from controllers import validate
+from vsenvs.catalog import DECLARATIONS
 
 #: Longest a case may take (s) before this command counts it as a hang (the tests time nothing).
 HANG = 5.0
@@ -44,6 +49,18 @@ HANG = 5.0
 TEST_EXAMPLES = {"construct": 2500, "step": 5000, "reset": 1500, "predict": 3000}
 #: Template parameters the tasks fill in themselves (not user kwargs).
 _INTERNAL = {"sim", "plant", "frame_ok", "servo_site"}
+#: Kwargs that place the start: with one of them given, success at the reset may be asked for.
+START_KWARGS = {
+    "start_translation",
+    "start_rotation",
+    "initial_rotation_deg",
+    "initial_translation",
+    "p_start",
+    "p_ref",
+}
+#: Kwargs whose stated bound holds at another kwarg's default: the cable's fixed points keep
+#: the ball below the paper's motors, other ``motors`` move that band.
+_BOUND_AT_DEFAULT = {"p_start": "motors", "p_ref": "motors"}
 #: Choice strings of the analytic sensors and the other kwargs (rendered sensors left out: slow).
 _WORDS = ["CAM-a", "CAM-b", "random", "ideal", "iiwa7", "svd", "nominal", "box", "keypoints"]
 _WORDS += ["points", "position", "rgb_array", "depth_array", "paper", "x", ""]
@@ -203,6 +220,43 @@ def named_error(suite: str, error: Exception, names: list[str]) -> str:
     return type(error).__name__
 
 
+def outside_bound(bound: Any, value: Any) -> bool:
+    """Whether ``value`` is numeric and has an entry outside ``bound``, a
+    :class:`~controllers.validate.Interval` (every entry) or a tuple of them (entry ``i`` of
+    the value's first axis in ``bound[i]``, None: any); a value of another shape, or not a
+    number, is judged by the validation alone (False)."""
+    if isinstance(value, str | bytes | bool | None):
+        return False
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    if isinstance(bound, validate.Interval):
+        return not all(map(bound.contains, array.ravel()))
+    if array.ndim == 0 or len(array) != len(bound):
+        return False
+    return any(
+        part is not None and not all(map(part.contains, np.ravel(row)))
+        for part, row in zip(bound, array, strict=True)
+    )
+
+
+def check_accepted(env_id: str, cls: type, kwargs: dict[str, Any], info: dict[str, Any]) -> None:
+    """The accepted construction ``kwargs`` of ``env_id`` (reset: ``info``) keep every value
+    inside its physical bound and, for a regulation or goal task, do not succeed at the reset
+    unless a start kwarg was given."""
+    bounds = getattr(cls, "KWARG_BOUNDS", {})
+    for name, value in kwargs.items():
+        if _BOUND_AT_DEFAULT.get(name) in kwargs:
+            continue
+        assert not (name in bounds and outside_bound(bounds[name], value)), (
+            f"construct: {env_id} accepted {name}={value!r} outside its bound"
+        )
+    kind = DECLARATIONS[env_id].kind
+    if kind != "tracking" and not START_KWARGS & set(kwargs):
+        assert not info.get("is_success"), f"construct: {env_id} succeeds at reset with {kwargs}"
+
+
 def _check_steps(env: gym.Env, steps: int, seed: int) -> None:
     observation_, _ = env.reset(seed=seed)
     assert finite_in_space(env.observation_space, observation_), observation_
@@ -227,9 +281,10 @@ def check_construction(env_id: str, kwargs: dict[str, Any], seed: int) -> str:
             return named_error("construct", error, list(kwargs))
         try:
             try:
-                env.reset(seed=seed)
+                _, info = env.reset(seed=seed)
             except Exception as error:  # noqa: BLE001 -- a start the kwargs make impossible
                 return named_error("construct", error, list(kwargs))
+            check_accepted(env_id, cls, kwargs, info)
             _check_steps(env, 2, seed)
         finally:
             env.close()
