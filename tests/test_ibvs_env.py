@@ -18,8 +18,9 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 import vsenvs
 from benchmarks.ibvs import GRASP_START, IIWA_STARTS
 from controllers import IBVSClassic, IBVSLyapunovGain
-from vsenvs.envs import ibvs3d
-from vsenvs.envs.ibvs3d import IBVS3DEnv, IBVS3DTrackingEnv
+from vsenvs.envs import ibvs3d, ibvs3d_tracking
+from vsenvs.envs.ibvs3d import IBVS3DEnv
+from vsenvs.envs.ibvs3d_tracking import IBVS3DTrackingEnv
 from vsenvs.envs.target_motion import human_like_motion
 
 IDS = ["vsenvs/IBVS3D-v1", "vsenvs/IBVS3DTracking-v1"]
@@ -157,7 +158,9 @@ def test_docstrings_match_the_signatures():
     headings = re.findall(r"^\s*## (.+)$", IBVS3DEnv.__doc__, re.MULTILINE)
     assert headings == list(SECTIONS)
     assert_documented_defaults(IBVS3DEnv, vars(ibvs3d))
-    assert_documented_defaults(IBVS3DTrackingEnv, vars(ibvs3d), inherited=IBVS3DEnv)
+    assert_documented_defaults(
+        IBVS3DTrackingEnv, {**vars(ibvs3d), **vars(ibvs3d_tracking)}, inherited=IBVS3DEnv
+    )
 
 
 # -- 3. the Figs. 8-9 campaign on the ideal device -----------------------------------------------

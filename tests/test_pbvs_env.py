@@ -17,15 +17,15 @@ from stable_baselines3.common.monitor import Monitor
 import vsenvs
 from controllers import PBVSMFPT, PBVSGradient, nonsingularity
 from controllers.geometry import euler_xyz, inverse, log_so3, pose, rot_xyz
-from vsenvs.envs import pbvs_arm
+from vsenvs.envs import pbvs_arm, pbvs_tracking
 from vsenvs.envs.pbvs_arm import (
     RPY_BOUNDS,
     SCENARIOS,
     XYZ_BOUNDS,
     PBVSArmEnv,
-    PBVSArmTrackingEnv,
     hand_eye_transform,
 )
+from vsenvs.envs.pbvs_tracking import PBVSArmTrackingEnv
 from vsenvs.sensors import checkerboard
 
 IDS = ["vsenvs/PBVSArm-v1", "vsenvs/PBVSArmTracking-v1"]
@@ -99,7 +99,7 @@ def test_docstring_has_the_gymnasium_sections_and_its_defaults_match_the_signatu
     headings = re.findall(r"^\s*## (.+)$", cls.__doc__, re.MULTILINE)
     assert [h for h in headings if h in SECTIONS] == list(SECTIONS)  # PBVSArmEnv adds "Info"
     inherited = PBVSArmEnv if cls is PBVSArmTrackingEnv else None
-    assert_documented_defaults(cls, vars(pbvs_arm), inherited)
+    assert_documented_defaults(cls, {**vars(pbvs_arm), **vars(pbvs_tracking)}, inherited)
 
 
 def test_async_vector_env_pickling_and_render_modes():

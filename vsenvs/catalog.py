@@ -164,7 +164,7 @@ declare(
 )
 declare(
     id="vsenvs/PBVSArmTracking-v1",
-    entry_point="vsenvs.envs.pbvs_arm:PBVSArmTrackingEnv",
+    entry_point="vsenvs.envs.pbvs_tracking:PBVSArmTrackingEnv",
     max_episode_steps=2000,
     paper="000",
     kind="tracking",
@@ -256,7 +256,7 @@ declare(
 )
 declare(
     id="vsenvs/IBVS3DTracking-v1",
-    entry_point="vsenvs.envs.ibvs3d:IBVS3DTrackingEnv",
+    entry_point="vsenvs.envs.ibvs3d_tracking:IBVS3DTrackingEnv",
     max_episode_steps=960,
     paper="002",
     kind="tracking",

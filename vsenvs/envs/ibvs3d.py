@@ -4,8 +4,8 @@ points.
 A camera (on an LBR iiwa 7 flange, or the paper's ideal Cartesian motion device) sees an
 object carrying n feature points; the features are the points in the camera frame,
 ``s = (s_1, ..., s_n)`` (002 Eqs. (2)-(3)), and the goal is the feature set ``s*`` seen from the
-goal camera pose. :class:`IBVS3DEnv` is regulation, :class:`IBVS3DTrackingEnv` moves the
-object by a scripted human-like motion (002 §V-D).
+goal camera pose. :class:`IBVS3DEnv` is regulation; its tracking variant is
+:class:`vsenvs.envs.ibvs3d_tracking.IBVS3DTrackingEnv`.
 """
 
 from __future__ import annotations
@@ -22,7 +22,6 @@ from vsenvs.camera import INTRINSICS_ERROR, CameraModel, transform_points
 from vsenvs.contexts import ContextSpace, Feature
 from vsenvs.envs.base import GOALS, SCENE_CAMERA, ServoEnv
 from vsenvs.envs.base import KWARG_BOUNDS as TEMPLATE_BOUNDS
-from vsenvs.envs.target_motion import MOTION_AMPLITUDE, MOTION_SPEED, ScriptedObjectMotion
 from vsenvs.robots.camera_devices import (
     CAMERA,
     VELOCITY_LIMIT_RULES,
@@ -40,7 +39,7 @@ from vsenvs.sim import (
     add_table,
 )
 
-__all__ = ["FEATURE_PRESETS", "KWARG_BOUNDS", "IBVS3DEnv", "IBVS3DTrackingEnv"]
+__all__ = ["FEATURE_PRESETS", "KWARG_BOUNDS", "IBVS3DEnv"]
 
 #: Target feature sets ``s*`` (n, 3) in the goal camera frame (m), docs/paper002.md §3.4: "box" is
 # set B : (6 points in a 15 cm box centred at 0.4 m depth, seed 3), "rectangle" set A (coplanar 12 x
@@ -85,11 +84,6 @@ KWARG_BOUNDS = {
     "joint_speed_limit": validate.Interval(MIN_JOINT_SPEED, np.pi),
     "success_tolerance": SUCCESS_TOLERANCE,
     "intrinsics_error": INTRINSICS_ERROR,
-}
-TRACKING_BOUNDS = {
-    **KWARG_BOUNDS,
-    "motion_amplitude": MOTION_AMPLITUDE,
-    "motion_speed": MOTION_SPEED,
 }
 
 
@@ -460,58 +454,6 @@ class IBVS3DEnv(ServoEnv):
 
     def _all_in_view(self) -> bool:
         return bool(np.all(self.point_camera.in_view(self.true_features())))
-
-
-class IBVS3DTrackingEnv(IBVS3DEnv):
-    """## Description
-
-    :class:`IBVS3DEnv` with the object moved by a scripted human-like motion (002 §V-D,
-    :func:`human_like_motion`): slow then fast translations (camera y, then z) and rotations
-    (about the camera y, x, z axes through the object's centre), with pauses between; the goal
-    ``s*`` is fixed, so the motion is a disturbance to reject. Success never ends an episode.
-
-    ## Arguments
-
-    As :class:`IBVS3DEnv` (``terminate_on_success`` must stay False), plus the motion and a
-    small default start offset (3 deg about a random axis, 1 cm along the optical axis):
-
-    | kwarg | default | meaning |
-    | --- | --- | --- |
-    | ``motion_amplitude`` | ``(0.1, 0.35)`` | (m, rad) of the translations and rotations, in [0, 1]
-    x [0, 3.14159] |
-    | ``motion_speed`` | ``1.0`` | rate factor (the script lasts 43 s at speed 1), in [0.1, 10] |
-    | ``initial_rotation_deg`` | ``3.0`` | theta0 (deg), in [0, 180] |
-    | ``initial_translation`` | ``(0.0, 0.0, 0.01)`` | p0 (m), in [-10, 10] |
-
-    ## Version History
-
-    * v1: each reset's seed spawns one random stream per consumer (start, context, noise,
-      dropout, disturbance: docs/architecture.md), so seeded episodes differ from v0's;
-      dynamics, rewards and spaces are unchanged; new kwargs ``context``,
-      ``context_visible`` and ``goal`` (a taught goal, equal to v0's with the default
-      calibrated camera).
-    * v0: initial version.
-    """
-
-    KWARG_BOUNDS = TRACKING_BOUNDS
-
-    def __init__(
-        self,
-        motion_amplitude: tuple[float, float] = (0.1, 0.35),
-        motion_speed: float = 1.0,
-        initial_rotation_deg: float | None = 3.0,
-        initial_translation: np.ndarray | None = (0.0, 0.0, 0.01),
-        **kwargs: Any,
-    ) -> None:
-        kwargs.setdefault("terminate_on_success", False)
-        if kwargs["terminate_on_success"] is not False:
-            raise ValueError("terminate_on_success must be False: success never ends tracking")
-        super().__init__(
-            initial_rotation_deg=initial_rotation_deg,
-            initial_translation=initial_translation,
-            **kwargs,
-        )
-        self.disturbance = ScriptedObjectMotion(motion_amplitude, motion_speed)
 
 
 def _scene(robot: str, s_star: np.ndarray, colors: np.ndarray) -> Any:
