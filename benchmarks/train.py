@@ -15,7 +15,9 @@ By default into the scratch folder ``results/models`` (``--out DIR`` elsewhere);
 writes into ``benchmarks/models``, and refuses to replace a shipped agent without ``--force``.
 ``--write-manifest`` only rewrites the manifest of ``benchmarks/models`` (after editing a
 model card by hand). ``--seeds 0-4`` trains one run per seed, each into ``--out``'s
-``seed<k>`` folder.
+``seed<k>`` folder. ``--context train`` trains on the plants of the ``"train"`` distribution
+(docs/contexts.md), with the evaluations during training drawn from it too, and judges the final
+model on the held-out ``"test"`` plants.
 
 ``--ray ADDRESS`` runs each training as a Ray task on that cluster (``"local"`` starts one
 here) and brings its record and zip back into the models folder: vsenvs, controllers and
@@ -99,13 +101,16 @@ def load_agent(env_id: str, algo: str, out: Path = MODELS) -> Any:
     return agents.load_shipped(out, env_id, algo, env)
 
 
-def final_evaluation(model: Any, env_id: str, seeds: list[int]) -> dict[str, Any]:
-    """Deterministic episodes of ``model``, one per seed, under :data:`EVAL_KWARGS`.
+def final_evaluation(
+    model: Any, env_id: str, seeds: list[int], context: str | None = None
+) -> dict[str, Any]:
+    """Deterministic episodes of ``model``, one per seed, under :data:`EVAL_KWARGS` (on the
+    plants of the distribution ``context`` if given, docs/contexts.md).
 
     Returns the record's ``final`` entry: per-seed success (``info["is_success"]`` at the
     episode's last step) and return, the success rate and the mean return.
     """
-    env = gym.make(env_id, **EVAL_KWARGS[env_id])
+    env = gym.make(env_id, **EVAL_KWARGS[env_id], **({"context": context} if context else {}))
     successes, returns = [], []
     for seed in tqdm(seeds, desc="final evaluation", unit="ep"):
         observation, info = env.reset(seed=seed)
@@ -130,7 +135,8 @@ def final_evaluation(model: Any, env_id: str, seeds: list[int]) -> dict[str, Any
 
 def zoo_command(args: argparse.Namespace, steps: int, log_folder: Path) -> list[str]:
     """The ``rl_zoo3.train`` command line of a training run of ``steps`` timesteps."""
-    eval_kwargs = [f"{k}:{v!r}" for k, v in EVAL_KWARGS[args.env].items()]
+    during = {**EVAL_KWARGS[args.env], **({"context": args.context} if args.context else {})}
+    eval_kwargs = [f"{k}:{v!r}" for k, v in during.items()]
     command = [
         sys.executable, "-m", "rl_zoo3.train",
         "--algo", args.algo,
@@ -147,6 +153,9 @@ def zoo_command(args: argparse.Namespace, steps: int, log_folder: Path) -> list[
         "--device", "cpu",
         "--progress",
     ]  # fmt: skip
+    if args.context:  # rl_zoo3's --env-kwargs replace the yml's: all of them, plus the context
+        train = {**args.yml_env_kwargs, "context": args.context}
+        command += ["--env-kwargs", *[f"{k}:{v!r}" for k, v in train.items()]]
     if args.hyperparams:
         command += ["--hyperparams", *args.hyperparams]
     return command
@@ -207,6 +216,7 @@ def main(argv: list[str]) -> int:
         parser.error(f"{model_dir(args.env, args.algo, out)} is a shipped agent: pass --force")
     if args.ray is not None and importlib.util.find_spec("ray") is None:
         parser.error('--ray needs Ray, which is not installed: pip install "vsenvs[ray]"')
+    args.yml_env_kwargs = dict(entries[args.env].get("env_kwargs") or {})
     runs = [_one_seed(args, argv, seed, steps) for seed in args.seeds]
     if args.ray is None:
         done: Iterable[tuple[int, tuple[dict, bytes]]] = (
@@ -260,14 +270,15 @@ def train_run(run: argparse.Namespace) -> tuple[dict[str, Any], bytes]:
     env = gym.make(run.env, **EVAL_KWARGS[run.env])
     model = agents.load_zip(model_bytes, run.algo, env)
     seeds = list(range(FINAL_SEED, FINAL_SEED + run.final_episodes))
-    final = final_evaluation(model, run.env, seeds)
+    held_out = "test" if run.context else None  # trained on a set: judged on unseen plants
+    final = final_evaluation(model, run.env, seeds, held_out)
     record = {
         "algo": run.algo,
         "env_id": run.env,
         "env_kwargs": hyperparams.pop("env_kwargs", {}),
         "env_wrapper": hyperparams.pop("env_wrapper", None),
         "yml_n_timesteps": hyperparams.pop("n_timesteps"),
-        "eval_env_kwargs": EVAL_KWARGS[run.env],
+        "eval_env_kwargs": EVAL_KWARGS[run.env] | ({"context": held_out} if held_out else {}),
         "hyperparameters": hyperparams,
         "seed": run.seed,
         "training_steps": trained,
@@ -275,6 +286,7 @@ def train_run(run: argparse.Namespace) -> tuple[dict[str, Any], bytes]:
         "wall_time_s": round(wall_time, 1),
         "learning_curve": curve,
         "final": final,
+        **({"context": {"trained_on": run.context, "final_on": held_out}} if held_out else {}),
         "command": shlex.join(run.command),
         "versions": {p: version(p) for p in ("stable-baselines3", "sb3-contrib", "rl_zoo3")}
         | {"vsenvs": vsenvs.__version__},
@@ -313,6 +325,13 @@ def _parser() -> argparse.ArgumentParser:
         "--seeds",
         type=seed_set,
         help="several training seeds, 0-4 or 0,3: one run each, into --out/seed<k>",
+    )
+    parser.add_argument(
+        "--context",
+        choices=("nominal", "train", "test", "extrapolate"),
+        help="train on the plants of this distribution (docs/contexts.md; the evaluations "
+        "during training draw from it too) and judge the final model on the held-out 'test' "
+        "plants",
     )
     parser.add_argument(
         "--ray",

@@ -101,6 +101,20 @@ def test_training_seeds_run_as_ray_tasks_and_come_back_here(tmp_path, capsys):
     assert capsys.readouterr().out.count("wrote ") == 2
 
 
+@pytest.mark.slow
+def test_training_on_a_context_set_is_judged_on_held_out_plants(tmp_path):
+    argv = ["--env", "vsenvs/CableRobot-v1", "--algo", "ppo", "--steps", "256", "--out"]
+    argv += [str(tmp_path), "--evals", "1", "--eval-episodes", "1", "--final-episodes", "2"]
+    assert train.main([*argv, "--context", "train", "--hyperparams", *PPO_SMOKE]) == 0
+    folder = train.model_dir("vsenvs/CableRobot-v1", "ppo", tmp_path)
+    record = json.loads((folder / "record.json").read_text())
+    assert record["context"] == {"trained_on": "train", "final_on": "test"}
+    assert record["env_kwargs"]["context"] == "train"  # what rl_zoo3 trained with
+    assert record["env_kwargs"]["sensor"] == "position"  # the yml's other kwargs kept
+    assert record["eval_env_kwargs"]["context"] == "test"
+    assert "--context train" in record["command"]
+
+
 def test_several_seeds_are_not_shipped_and_a_seed_is_one_or_the_other(capsys):
     with pytest.raises(SystemExit) as exit_:
         train.main(["--env", "vsenvs/CableRobot-v1", "--algo", "ppo", "--seeds", "0-4", "--ship"])
