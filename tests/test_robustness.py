@@ -196,26 +196,29 @@ def _run(script: str, timeout: float) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.slow
-def test_async_vector_env_works_after_the_parent_rendered():
-    """Forked workers of a process with an EGL context blocked forever in ``reset``."""
-    done = _run(
-        """
+def test_async_vector_env_after_the_parent_rendered_needs_forkserver_and_says_so():
+    """Forked workers of a process with an EGL context blocked forever in ``reset``; vsenvs
+    no longer switches the user's start method, so a forked worker refuses to render with
+    the fix in its message, and the named fix (a forkserver context) works."""
+    script = """
         import gymnasium as gym, numpy as np, vsenvs
         env = gym.make("vsenvs/IBVS3D-v1", robot="ideal", sensor="rgbd", render_mode="rgb_array")
         env.reset(seed=0)
         assert env.render().std() > 0
         envs = gym.make_vec(
-            "vsenvs/IBVS3D-v1", 2, vectorization_mode="async", robot="ideal", sensor="rgbd"
+            "vsenvs/IBVS3D-v1", 2, vectorization_mode="async", robot="ideal", sensor="rgbd",
+            VECTOR_KWARGS
         )
         observation, _ = envs.reset(seed=0)
         envs.step(np.zeros((2, 6), np.float32))
         envs.close()
         print("features", observation["features"].shape)
-        """,
-        timeout=150,
-    )
-    assert done.returncode == 0, done.stderr[-2000:]
-    assert "features (2, 18)" in done.stdout
+        """
+    forked = _run(script.replace("VECTOR_KWARGS", "vector_kwargs={'context': 'fork'}"), 150)
+    assert forked.returncode != 0 and "forkserver" in forked.stderr
+    served = _run(script.replace("VECTOR_KWARGS", "vector_kwargs={'context': 'forkserver'}"), 150)
+    assert served.returncode == 0, served.stderr[-2000:]
+    assert "features (2, 18)" in served.stdout
 
 
 #: Starts the kwargs make impossible, found by the fuzz suite: a RuntimeError before.
