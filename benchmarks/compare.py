@@ -11,9 +11,11 @@ Your policy: --policy NAME=module:callable, where callable(env) returns an objec
 predict(observation, state, episode_start, deterministic) -> (action, state); the module is
 imported in every worker, so it must be importable there (on PYTHONPATH or installed). Your
 agent: --agent NAME=path.zip, an SB3 zip; its algorithm is read from the zip's data without
-unpickling anything. Both run on every environment of the run (--env, or all of the
-protocol), under the same seeds and conditions as the built-in policies, in the same table,
-JSON and plots.
+unpickling anything; an agent whose zip records an image observation runs on the envs made
+with obs_type="pixels" (or "state_pixels") at its image size. Both run on every environment
+of the run (--env, or all of the protocol), under the same seeds and conditions as the
+built-in policies, in the same table, JSON and plots; an agent whose spaces are not an
+environment's is refused before the first job, naming both.
 
 Written to --out (default results/), each final file replaced atomically: compare.md (the
 table, also the only thing on stdout, so "compare > table.md" works), compare.json (episodes,
@@ -118,13 +120,17 @@ def _user_policy(text: str) -> tuple[str, dict[str, Any]]:
 
 def _user_agent(text: str) -> tuple[str, dict[str, Any]]:
     """``NAME=path.zip``: an SB3 zip, validated in full here (vsenvs.sb3zip.validate), its
-    algorithm read from the zip, so that a bad file fails before the first job."""
+    algorithm read from the zip, so that a bad file fails before the first job. An agent of
+    pixel observations (the zip records an image) runs on envs made with the ``obs_type`` and
+    ``pixel_size`` its observation gives (vsenvs.sb3zip.observation_kwargs)."""
     name, path = _named(text)
     try:
-        algo = sb3zip.validate(Path(path)).algo
+        agent = sb3zip.validate(Path(path))
     except sb3zip.AgentFileError as error:
         raise argparse.ArgumentTypeError(str(error)) from error
-    return name, {"agent": (str(Path(path).resolve()), algo)}
+    observation = sb3zip.observation_kwargs(agent)
+    source = {"agent": (str(Path(path).resolve()), agent.algo)}
+    return name, source | ({"env_kwargs": observation} if observation else {})
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -215,7 +221,8 @@ def _check(
     for name, source in args.agent:  # the file was validated by _user_agent; now on each task
         try:
             for env_id in protocol["envs"]:
-                env = gym.make(env_id, **DECLARATIONS[env_id].task.nominal)
+                kwargs = {**DECLARATIONS[env_id].task.nominal, **source.get("env_kwargs", {})}
+                env = gym.make(env_id, **kwargs)
                 with contextlib.closing(env), contextlib.redirect_stdout(sys.stderr):
                     zip_agent(*source["agent"])(env)  # loaded as its jobs will load it
         except sb3zip.AgentFileError as error:

@@ -95,15 +95,18 @@ def make_jobs(
     """One job per environment x policy x condition, on the protocol's seeds.
 
     ``extra``: users' policies, name -> the :class:`Job` fields that build them (``factory``
-    or ``agent``), run on every environment of the protocol. With ``video`` (a folder), each
+    or ``agent``), and ``env_kwargs`` their envs add to every condition's (a pixel agent's
+    ``obs_type``), run on every environment of the protocol. With ``video`` (a folder), each
     nominal job records its first episode there.
     """
     jobs = []
     recorded = {"video": str(video)} if video else {}
     for env_id in protocol["envs"]:
         task = DECLARATIONS[env_id].task
-        key, nominal = task.error_key, dict(task.nominal)
+        key = task.error_key
         for policy, source in ({name: {} for name in POLICIES[env_id]} | (extra or {})).items():
+            source = dict(source)
+            nominal = {**task.nominal, **source.pop("env_kwargs", {})}
             seeds = protocol["nominal"]
             jobs.append(
                 Job(env_id, policy, seeds, env_kwargs=nominal, error_key=key, **source, **recorded)

@@ -6,7 +6,8 @@ reports env steps per second and the real-time factor (simulated seconds per wal
 medians of ``--repeats`` timed blocks, beside ratios measured in the same run:
 
 * ``mj_step`` of the same model as real-time factor (the physics floor);
-* for a rendered sensor, a step over a bare render of the same camera and size;
+* for a rendered sensor, a step over a bare render of the same camera and size (for pixel
+  observations, ``obs_type="pixels"``, over a bare render of the image at ``pixel_size``);
 * for the training configurations, SB3 PPO's training steps/s on the env (2 envs, MLP) over
   PPO's on a trivial env with the same spaces (the learner's own cost).
 
@@ -108,10 +109,15 @@ def camera_sensor(env: gym.Env) -> devices.CameraSensor | None:
     return sensor if sensor is not None and sensor.mode == sensor.MODES[1] else None
 
 
-def bare_render(sensor: devices.CameraSensor, frames: int) -> tuple[int, float]:
-    """``frames`` renders of the sensor's camera at its size, RGB-D where it uses depth."""
+def bare_render(
+    sensor: devices.CameraSensor, frames: int, size: tuple[int, int] | None = None
+) -> tuple[int, float]:
+    """``frames`` renders of the sensor's camera at its size, RGB-D where it uses depth; with
+    ``size`` (a pixel observation's ``pixel_size``), RGB at that size."""
     sim, width, height = sensor.sim, sensor.camera.width, sensor.camera.height
     render = sim.render if isinstance(sensor, devices.BoardCamera) else sim.render_rgbd
+    if size is not None:
+        (width, height), render = size, sim.render
     render(sensor.name, width, height)  # the renderer is built on the first call
     t0 = time.perf_counter()
     for _ in range(frames):
@@ -132,6 +138,9 @@ def measure_row(env_id: str, kwargs: dict, ppo: bool, args: argparse.Namespace) 
         row["step_over_render"] = (
             _median_rate(lambda: bare_render(sensor, steps), args.repeats) / rate
         )
+    elif base.obs_type != "state":  # the pixel observation's render, at its size
+        pixels = functools.partial(bare_render, base.camera_sensor, steps, base.pixel_size)
+        row["step_over_render"] = _median_rate(pixels, args.repeats) / rate
     if ppo and args.ppo_steps > 0:
         episode = env.spec.max_episode_steps or 1000
         trivial = ppo_rate(lambda: TrivialEnv(env, episode), args.ppo_steps)

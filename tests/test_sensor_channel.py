@@ -208,3 +208,42 @@ def test_a_key_reported_twice_is_an_error():
     with pytest.raises(RuntimeError, match="saturated"):
         merge_info(info, {"saturated": True, "twist": 0}, "plant")
     assert merge_info(info, {"twist": 0}, "plant") == {"saturated": False, "twist": 0}
+
+
+def _imaged_sensor(frames: list[int]):
+    """A sensor whose k-th measurement is the value k with an image filled with k."""
+
+    def measure(rng: np.random.Generator) -> Measurement:
+        frames.append(len(frames))
+        k = frames[-1]
+        return Measurement(np.array([float(k)]), np.True_, np.full((2, 2, 3), k, np.uint8))
+
+    return measure
+
+
+def test_the_image_travels_with_its_measurement_through_latency():
+    channel = MeasurementChannel(_imaged_sensor([]), Realism(latency=2.0, control_period=1.0))
+    rng = np.random.default_rng(0)
+    first = channel.reset(np.zeros(1), rng, rng)
+    assert first.image is not None and np.all(first.image == 0)
+    for step in range(1, 6):
+        reading = channel.read()
+        delivered = max(step - 2, 0)
+        assert reading.value[0] == delivered and np.all(reading.image == delivered)
+
+
+def test_a_dropped_frame_has_no_image_and_the_last_one_is_held():
+    channel = MeasurementChannel(_imaged_sensor([]), Realism(dropout=0.5))
+    rng = np.random.default_rng(3)
+    reading = channel.reset(np.zeros(1), rng, np.random.default_rng(4))
+    last = None if reading.lost_frames else 0
+    held = 0
+    for step in range(1, 40):
+        reading = channel.read()
+        if reading.lost_frames:  # dropped: the image of the last delivered frame, or none yet
+            assert (reading.image is None) if last is None else np.all(reading.image == last)
+            held += last is not None
+        else:
+            assert np.all(reading.image == step)
+            last = step
+    assert held > 0

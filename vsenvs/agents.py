@@ -305,8 +305,9 @@ def safe_custom_objects(data: dict[str, Any], algo: str, env: gym.Env) -> dict[s
 
     ``data`` is the zip's ``data`` JSON, read as JSON (by :func:`vsenvs.sb3zip.read`, which
     refuses every entry not in :data:`vsenvs.sb3zip.SERIALIZED`). The policy and replay
-    buffer classes come from fixed lists, the spaces from ``env``, training-only state gets
-    neutral values; a class that cannot be rebuilt so is a ``ValueError`` naming it.
+    buffer classes come from fixed lists, the spaces from ``env`` (images channels-first, as
+    SB3 wraps the env), training-only state gets neutral values; a class that cannot be
+    rebuilt so is a ``ValueError`` naming it.
     """
     objects: dict[str, Any] = {}
     for key, entry in data.items():
@@ -317,8 +318,10 @@ def safe_custom_objects(data: dict[str, Any], algo: str, env: gym.Env) -> dict[s
         elif key == "replay_buffer_class":
             her = entry.get("__module__") == HerReplayBuffer.__module__
             objects[key] = HerReplayBuffer if her else None  # None: SB3's default buffer
-        elif key in ("observation_space", "action_space"):
-            objects[key] = getattr(env, key)
+        elif key == "observation_space":  # as SB3 wraps the env: images channels-first
+            objects[key] = sb3zip.sb3_observation_space(env.observation_space)
+        elif key == "action_space":
+            objects[key] = env.action_space
         elif key in sb3zip.TRAINING_STATE:
             objects[key] = sb3zip.TRAINING_STATE[key]
         else:

@@ -160,7 +160,12 @@ declare(
     },
     train_kwargs={"sensor": "keypoints"},
     quick=True,
-    speed=(({"sensor": "keypoints"}, True), ({"sensor": "image", "image_size": (640, 480)}, False)),
+    speed=(
+        ({"sensor": "keypoints"}, True),
+        # Pixel observations: the 84 x 84 eye-in-hand image rendered at every step.
+        ({"sensor": "keypoints", "obs_type": "pixels"}, False),
+        ({"sensor": "image", "image_size": (640, 480)}, False),
+    ),
 )
 declare(
     id="vsenvs/PBVSArmTracking-v1",

@@ -15,7 +15,8 @@ task's (true error).
 Contexts (docs/contexts.md) work as on the task (``context=``, ``info["context"]``), but a
 goal variant refuses ``context_visible=True`` (a ``ValueError``): the goal spaces are built
 from the task's observation space, so appending the context there would make it part of the
-goals HER relabels.
+goals HER relabels. It also refuses ``obs_type`` other than ``"state"``: its goals are the
+measured state, and an image is no goal HER can relabel by a distance.
 """
 
 from __future__ import annotations
@@ -48,6 +49,11 @@ class GoalConditioned:
     context_observable = False
 
     def __init__(self, **kwargs: Any) -> None:
+        if kwargs.get("obs_type", "state") != "state":
+            raise ValueError(
+                f"obs_type={kwargs['obs_type']!r}: a goal variant observes the state only "
+                "(its goals are the measured state); use the task's ID for pixels"
+            )
         super().__init__(**kwargs)
         #: The task's own observation space (its observations are projected onto it first).
         self.task_observation_space = self.observation_space

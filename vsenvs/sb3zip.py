@@ -46,7 +46,9 @@ __all__ = [
     "Space",
     "check_spaces",
     "file_bytes",
+    "observation_kwargs",
     "read",
+    "sb3_observation_space",
     "space_of",
     "validate",
     "zip_algorithm",
@@ -140,6 +142,36 @@ def space_of(space: gym.Space) -> Space:
     return Space(type(space).__name__, shape, dtype)
 
 
+def _channels_last_image(space: gym.Space) -> bool:
+    """An image Box SB3 transposes: uint8 ``(H, W, C)`` in [0, 255] whose smallest axis is not
+    the first (SB3's ``is_image_space`` and ``is_image_space_channels_first``)."""
+    return (
+        isinstance(space, gym.spaces.Box)
+        and len(space.shape) == 3
+        and space.dtype == np.uint8
+        and bool(np.all(space.low == 0) and np.all(space.high == 255))
+        and int(np.argmin(space.shape)) != 0
+    )
+
+
+def _channels_first(space: gym.spaces.Box) -> gym.spaces.Box:
+    height, width, channels = space.shape
+    return gym.spaces.Box(0, 255, (channels, height, width), space.dtype)
+
+
+def sb3_observation_space(space: gym.Space) -> gym.Space:
+    """The observation space an SB3 model has for an env of ``space``, the one its zip
+    records: channels-last images (a Box, or a Dict's entries) made channels-first, as SB3's
+    ``VecTransposeImage`` wraps them; any other space as it is."""
+    if isinstance(space, gym.spaces.Dict):
+        if not any(_channels_last_image(s) for s in space.values()):
+            return space
+        return gym.spaces.Dict(
+            {k: _channels_first(s) if _channels_last_image(s) else s for k, s in space.items()}
+        )
+    return _channels_first(space) if _channels_last_image(space) else space
+
+
 @dataclass(frozen=True)
 class AgentZip:
     """A zip read by :func:`read`: its name (for messages), members, ``data``, algorithm and
@@ -151,6 +183,25 @@ class AgentZip:
     algo: str
     observation_space: Space
     action_space: Space
+
+
+def observation_kwargs(agent: AgentZip) -> dict[str, Any]:
+    """The vsenvs kwargs of the observation an agent's zip records: ``obs_type="pixels"`` and
+    its ``pixel_size`` for a channels-first uint8 image (as SB3 records a vsenvs image),
+    ``"state_pixels"`` for a Dict with such a ``"pixels"`` entry, none for a state agent."""
+    space = agent.observation_space
+    entries = dict(space.entries)
+    image, obs_type = (entries.get("pixels"), "state_pixels") if entries else (space, "pixels")
+    if (
+        image is None
+        or image.kind != "Box"
+        or image.dtype != "uint8"
+        or image.shape is None
+        or len(image.shape) != 3
+        or image.shape[0] != 3
+    ):
+        return {}
+    return {"obs_type": obs_type, "pixel_size": (image.shape[2], image.shape[1])}
 
 
 def _fail(name: str, what: str) -> AgentFileError:
@@ -423,9 +474,14 @@ def validate(
 
 def check_spaces(agent: AgentZip, where: str, env: gym.Env) -> None:
     """Refuse ``agent`` on ``env`` (``where`` names it, e.g. its ID) unless the spaces the zip
-    records have the env's kinds, shapes and dtypes (its weights fit no other)."""
-    for key in ("observation_space", "action_space"):
-        mine, theirs = getattr(agent, key), space_of(getattr(env, key))
+    records have the kinds, shapes and dtypes SB3 gives the env's (its weights fit no other;
+    images channels-first, :func:`sb3_observation_space`)."""
+    spaces = {
+        "observation_space": sb3_observation_space(env.observation_space),
+        "action_space": env.action_space,
+    }
+    for key, space in spaces.items():
+        mine, theirs = getattr(agent, key), space_of(space)
         if mine != theirs:
             raise _fail(
                 agent.name,

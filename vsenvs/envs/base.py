@@ -24,8 +24,8 @@ whatever the measurement. No environment takes ``reset(options=...)``: any key i
 ``ValueError`` naming it.
 
 The kwargs every environment shares are validated here: ``control_period``, ``latency``,
-``dropout``, ``max_lost_frames``, ``render_mode``, ``render_size``, ``context`` and
-``context_visible``. ``control_period`` lies in
+``dropout``, ``max_lost_frames``, ``render_mode``, ``render_size``, ``context``,
+``context_visible``, ``obs_type`` and ``pixel_size``. ``control_period`` lies in
 [:data:`MIN_CONTROL_PERIOD`, :data:`MAX_CONTROL_PERIOD`]: the upper end bounds the physics
 ticks of one step (5000 at the 2 ms rate of the cable and iiwa plants), the lower end keeps
 every plant at one tick or more.
@@ -47,10 +47,19 @@ task's ``_start_episode``, so for the features it has it wins over the kwarg of 
 parameter. ``info["context"]`` (reset and every step) is what the simulation uses, read back
 by :meth:`ServoEnv._context_in_use` after the start; ``context_visible=True`` appends its
 normalised features to the observation (:meth:`ServoEnv._with_context`).
+
+**Pixels** (docs/architecture.md, "Pixel observations"): ``obs_type="pixels"`` observes the
+task's sensor camera (:attr:`ServoEnv.camera_sensor`) as a uint8 ``Box(0, 255, (H, W, 3))``
+image rendered by MuJoCo at ``pixel_size = (W, H)``; ``"state_pixels"`` a Dict of the state
+(a Box as ``"state"``, a Dict's entries as they are) and ``"pixels"``. The image is rendered
+when the sensor measures and carried by the measurement through the channel
+(:class:`~vsenvs.sensors.channel.Measurement`), so ``latency`` delays it and a dropped frame
+holds the last one (a black image before the first). ``"state"`` renders nothing.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from abc import abstractmethod
 from collections.abc import Callable, Mapping
 from typing import Any, ClassVar, Protocol
@@ -73,6 +82,8 @@ __all__ = [
     "GOALS",
     "MAX_LOST_FRAMES",
     "MIN_CONTROL_PERIOD",
+    "OBS_TYPES",
+    "PIXEL_SIZE",
     "SCENE_CAMERA",
     "Disturbance",
     "Plant",
@@ -97,6 +108,9 @@ MAX_LATENCY = 10.0
 #: Most consecutive lost frames ``max_lost_frames`` may tolerate: beyond every episode length
 #: (at most 2000 steps registered), so 10^6 already means "never end on lost frames".
 MAX_LOST_FRAMES = 10**6
+#: Smallest ``pixel_size`` side: above the 3 channels, so that an ``(H, W, 3)`` image is read
+#: as channels-last by SB3 (its channel axis is the smallest one).
+MIN_PIXEL_SIDE = 4
 #: The physical range of each template kwarg (:class:`~controllers.validate.Interval`), read by
 #: the validation below, stated in every task's Arguments table and tested against it.
 KWARG_BOUNDS: dict[str, validate.Interval] = {
@@ -105,9 +119,17 @@ KWARG_BOUNDS: dict[str, validate.Interval] = {
     "dropout": DROPOUT,
     "max_lost_frames": validate.Interval(0, MAX_LOST_FRAMES),
     "render_size": validate.Interval(1, MAX_RENDER_SIDE),
+    "pixel_size": validate.Interval(MIN_PIXEL_SIDE, MAX_RENDER_SIDE),
 }
 #: Render modes that need no display.
 HEADLESS_RENDER_MODES = ("rgb_array", "depth_array")
+#: What an observation holds (``obs_type``): the task's state (its measurement), the image of
+#: its sensor camera, or both in a Dict.
+OBS_TYPES = ("state", "pixels", "state_pixels")
+#: Default ``pixel_size`` (width, height) of the ``"pixels"`` frames: DQN's 84 x 84.
+PIXEL_SIZE = (84, 84)
+#: The key of the image in a ``"state_pixels"`` Dict.
+PIXELS = "pixels"
 
 
 class Plant(Protocol):
@@ -170,6 +192,8 @@ class ServoEnv(gym.Env):
             plant) or one of :data:`~vsenvs.contexts.DISTRIBUTIONS` (drawn at every reset).
         context_visible: append the normalised context to the observation (a ``Box`` gets
             it concatenated, a ``Dict`` a ``"context"`` key).
+        obs_type: one of :data:`OBS_TYPES` (module docstring, "Pixels").
+        pixel_size: ``(width, height)`` of the ``"pixels"`` images.
 
     The first six are the task's (positional only); the rest are the user's kwargs the task
     passes on. A kwarg no layer took, even one named like an internal argument (``plant``), is
@@ -198,6 +222,8 @@ class ServoEnv(gym.Env):
         render_size: tuple[int, int] = (640, 480),
         context: Mapping[str, float] | str | None = None,
         context_visible: bool = False,
+        obs_type: str = "state",
+        pixel_size: tuple[int, int] = PIXEL_SIZE,
         **unknown: Any,
     ) -> None:
         if unknown:  # a user's kwarg that no layer of the environment took
@@ -219,11 +245,12 @@ class ServoEnv(gym.Env):
                 "render_mode='human' needs a display (DISPLAY or WAYLAND_DISPLAY is not set); "
                 f"headless, render_mode must be one of {list(HEADLESS_RENDER_MODES)}"
             )
-        size = KWARG_BOUNDS["render_size"].vector("render_size", render_size, (2,))
-        if np.any(size != np.round(size)):
-            raise ValueError(f"render_size must be two whole numbers of pixels, got {render_size}")
         self.render_mode = render_mode
-        self.render_size = (int(size[0]), int(size[1]))
+        self.render_size = _frame_size("render_size", render_size)
+        self.obs_type = validate.choice("obs_type", obs_type, OBS_TYPES)
+        self.pixel_size = _frame_size("pixel_size", pixel_size)
+        if self.obs_type != "state" and self.camera_sensor is None:
+            raise ValueError(f"obs_type={obs_type!r}: {type(self).__name__} has no camera")
         KWARG_BOUNDS["latency"].real("latency", latency)  # Realism checks the rest
         self.realism = Realism(latency, dropout, self.control_period)
         self.latency, self.dropout = float(latency), float(dropout)
@@ -237,6 +264,8 @@ class ServoEnv(gym.Env):
         }
         self.action_space = gym.spaces.Box(-1.0, 1.0, self.action_scale.shape, np.float32)
         self.sim, self.plant = sim, plant
+        if self.obs_type != "state":
+            sensor = self._imaged(sensor)
         self.channel = MeasurementChannel(sensor, self.realism, frame_ok)
         self._setup_context(context, context_visible)
 
@@ -252,6 +281,11 @@ class ServoEnv(gym.Env):
             )
         if visible and not self.context_space.features:
             raise ValueError(f"context_visible=True: {type(self).__name__} has no context features")
+        if visible and self.obs_type == "pixels":
+            raise ValueError(
+                "context_visible=True needs obs_type 'state' or 'state_pixels' (a 'pixels' "
+                "observation is the image alone)"
+            )
         if isinstance(context, str):
             validate.choice("context", context, DISTRIBUTIONS)
         elif context is not None:
@@ -270,30 +304,48 @@ class ServoEnv(gym.Env):
     #: Whether ``context_visible=True`` is allowed (a goal variant refuses it).
     context_observable: ClassVar[bool] = True
     context_visible: bool = False
+    obs_type: str = "state"
+    pixel_size: tuple[int, int] = PIXEL_SIZE
     _observation_space: gym.Space | None = None
 
     @property
     def observation_space(self) -> gym.Space:
-        """The task's observation space, extended by the context when ``context_visible``."""
+        """The task's observation space, extended by the context when ``context_visible``,
+        then made the image (or a Dict of both) by ``obs_type``."""
         return self._observation_space
 
     @observation_space.setter
     def observation_space(self, space: gym.Space) -> None:
+        self._observation_space = self._pixel_space(self._context_space_of(space))
+
+    def _context_space_of(self, space: gym.Space) -> gym.Space:
+        """``space`` with the normalised context appended (``context_visible``)."""
         if not self.context_visible:
-            self._observation_space = space
-            return
+            return space
         k = len(self.context_space.features)
         context = gym.spaces.Box(-1.0, 1.0, (k,), np.float32)
         if isinstance(space, gym.spaces.Dict):
             if "context" in space.spaces:
                 raise RuntimeError(f"{type(self).__name__}'s observation has a 'context' key")
-            self._observation_space = gym.spaces.Dict({**space.spaces, "context": context})
-        elif isinstance(space, gym.spaces.Box) and space.shape == (space.shape[0],):
+            return gym.spaces.Dict({**space.spaces, "context": context})
+        if isinstance(space, gym.spaces.Box) and space.shape == (space.shape[0],):
             low = np.concatenate([space.low, context.low]).astype(space.dtype)
             high = np.concatenate([space.high, context.high]).astype(space.dtype)
-            self._observation_space = gym.spaces.Box(low, high, dtype=space.dtype)
-        else:
-            raise RuntimeError(f"context_visible needs a 1-D Box or a Dict, got {space}")
+            return gym.spaces.Box(low, high, dtype=space.dtype)
+        raise RuntimeError(f"context_visible needs a 1-D Box or a Dict, got {space}")
+
+    def _pixel_space(self, space: gym.Space) -> gym.Space:
+        """The observation space of ``obs_type`` over the state space ``space``."""
+        if self.obs_type == "state":
+            return space
+        width, height = self.pixel_size
+        pixels = gym.spaces.Box(0, 255, (height, width, 3), np.uint8)
+        if self.obs_type == PIXELS:
+            return pixels
+        entries = dict(space.spaces) if isinstance(space, gym.spaces.Dict) else {"state": space}
+        if PIXELS in entries:
+            raise RuntimeError(f"{type(self).__name__}'s observation has a 'pixels' key")
+        return gym.spaces.Dict({**entries, PIXELS: pixels})
 
     # -- hooks a task implements -------------------------------------------------------------
     @abstractmethod
@@ -420,6 +472,34 @@ class ServoEnv(gym.Env):
         self.sim.close()
 
     # -- helpers -----------------------------------------------------------------------------
+    def _imaged(
+        self, sensor: Callable[[np.random.Generator], Measurement]
+    ) -> Callable[[np.random.Generator], Measurement]:
+        """``sensor`` whose measurements carry the sensor camera's image at ``pixel_size``,
+        rendered at the same instant (the channel then delays and holds both alike)."""
+        camera, (width, height) = self.camera_sensor, self.pixel_size
+
+        def measure(rng: np.random.Generator) -> Measurement:
+            measurement = sensor(rng)
+            image = self.sim.render(camera.name, width, height)
+            return dataclasses.replace(measurement, image=image)
+
+        return measure
+
+    def _with_pixels(self, observation: Any, reading: Reading) -> Any:
+        """The observation of ``obs_type``: the held image (black before the first one)
+        alone, or beside the state."""
+        if self.obs_type == "state":
+            return observation
+        image = reading.image
+        if image is None:
+            width, height = self.pixel_size
+            image = np.zeros((height, width, 3), np.uint8)
+        if self.obs_type == PIXELS:
+            return image
+        entries = observation if isinstance(observation, dict) else {"state": observation}
+        return {**entries, PIXELS: image}
+
     _frame_values: dict[str, Any] | None = None  # the values of the frame being read, or None
 
     def _per_frame(self, key: str, compute: Callable[[], Any]) -> Any:
@@ -455,7 +535,8 @@ class ServoEnv(gym.Env):
 
     def _finish(self, info: dict[str, Any], reading: Reading) -> tuple[Any, dict, Reading]:
         observation, observed = self._observe(reading)
-        observation = project(self.observation_space, self._with_context(observation))
+        observation = self._with_pixels(self._with_context(observation), reading)
+        observation = project(self.observation_space, observation)
         merge_info(info, observed, "task's observation")
         sensed = {"target_visible": reading.target_visible, "lost_frames": reading.lost_frames}
         merge_info(info, sensed, "sensor channel")
@@ -466,3 +547,12 @@ class ServoEnv(gym.Env):
         if self.render_mode == "human":
             self.sim.show()
         return observation, info, reading
+
+
+def _frame_size(name: str, value: Any) -> tuple[int, int]:
+    """A ``(width, height)`` kwarg of rendered frames: two whole numbers of pixels in its
+    :data:`KWARG_BOUNDS`."""
+    size = KWARG_BOUNDS[name].vector(name, value, (2,))
+    if np.any(size != np.round(size)):
+        raise ValueError(f"{name} must be two whole numbers of pixels, got {value}")
+    return int(size[0]), int(size[1])

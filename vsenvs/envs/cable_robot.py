@@ -190,6 +190,15 @@ class CableRobotEnv(ServoEnv):
     in [1, 4096] |
     | ``context`` | ``None`` | None, a dict or a distribution: the features win over their kwargs |
     | ``context_visible`` | ``False`` | append the context to the observation (docs/contexts.md) |
+    | ``obs_type`` | ``"state"`` | ``"state"``, ``"pixels"`` or ``"state_pixels"`` (below) |
+    | ``pixel_size`` | ``(84, 84)`` | (width, height) of the ``"pixels"`` image, whole pixels
+    in [4, 4096] |
+
+    ``obs_type="pixels"`` observes the fixed RGB-D sensor's colour camera at ``camera_pose``
+    instead: an RGB ``Box(0, 255, (H, W, 3), uint8)`` rendered at ``pixel_size = (W, H)``;
+    ``"state_pixels"`` a Dict of the observation above and ``"pixels"``. The image goes through
+    the sensor channel with the measurement (``latency`` delays it, a dropped frame holds the
+    last one; docs/architecture.md, "Pixel observations").
 
     Fixed ``p_start`` and ``p_ref`` outside the valid region raise at construction (with
     ``motors="random"``: at the reset that draws the motors). ``camera_pose`` coordinates lie

@@ -110,6 +110,15 @@ class IBVS2DArmEnv(BoardArmEnv):
     in [1, 4096] |
     | ``context`` | ``None`` | None, a dict or a distribution: the features win over their kwargs |
     | ``context_visible`` | ``False`` | append the context to the observation (docs/contexts.md) |
+    | ``obs_type`` | ``"state"`` | ``"state"``, ``"pixels"`` or ``"state_pixels"`` (below) |
+    | ``pixel_size`` | ``(84, 84)`` | (width, height) of the ``"pixels"`` image, whole pixels
+    in [4, 4096] |
+
+    ``obs_type="pixels"`` observes the eye-in-hand camera instead: an RGB ``Box(0, 255, (H, W,
+    3), uint8)`` rendered at ``pixel_size = (W, H)``; ``"state_pixels"`` a Dict of the
+    observation above and ``"pixels"``. The image goes through the sensor channel with the
+    measurement (``latency`` delays it, a dropped frame holds the last one;
+    docs/architecture.md, "Pixel observations").
 
     With ``intrinsics_error`` the image is made with the true camera and normalised (and PnP
     solved) with the perturbed one; the target is what that perception reports at the goal

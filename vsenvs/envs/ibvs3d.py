@@ -169,6 +169,15 @@ class IBVS3DEnv(ServoEnv):
     | ``goal`` | ``"taught"`` | the ``target`` observed: ``"taught"``, ``"metric"`` (below) |
     | ``context`` | ``None`` | None, a dict or a distribution: the features win over their kwargs |
     | ``context_visible`` | ``False`` | append the context to the observation (docs/contexts.md) |
+    | ``obs_type`` | ``"state"`` | ``"state"``, ``"pixels"`` or ``"state_pixels"`` (below) |
+    | ``pixel_size`` | ``(84, 84)`` | (width, height) of the ``"pixels"`` image, whole pixels
+    in [4, 4096] |
+
+    ``obs_type="pixels"`` observes the eye-in-hand colour camera instead: an RGB ``Box(0, 255,
+    (H, W, 3), uint8)`` rendered at ``pixel_size = (W, H)``; ``"state_pixels"`` a Dict of the
+    observation above and ``"pixels"``. The image goes through the sensor channel with the
+    measurement (``latency`` delays it, a dropped frame holds the last one;
+    docs/architecture.md, "Pixel observations").
 
     A frame with fewer than ``min_visible_points`` points seen (or dropped) is lost; the
     episode ends after more than ``max_lost_frames`` lost frames in a row (0: at once). The

@@ -195,6 +195,15 @@ class PBVSArmEnv(BoardArmEnv):
     away. Success, the reward and ``error_true`` always use the true goal.
     | ``context`` | ``None`` | None, a dict or a distribution: the features win over their kwargs |
     | ``context_visible`` | ``False`` | append the context to the observation (docs/contexts.md) |
+    | ``obs_type`` | ``"state"`` | ``"state"``, ``"pixels"`` or ``"state_pixels"`` (below) |
+    | ``pixel_size`` | ``(84, 84)`` | (width, height) of the ``"pixels"`` image, whole pixels
+    in [4, 4096] |
+
+    ``obs_type="pixels"`` observes the eye-in-hand camera instead: an RGB ``Box(0, 255, (H, W,
+    3), uint8)`` rendered at ``pixel_size = (W, H)``; ``"state_pixels"`` a Dict of the
+    observation above and ``"pixels"``. The image goes through the sensor channel with the
+    measurement (``latency`` delays it, a dropped frame holds the last one;
+    docs/architecture.md, "Pixel observations").
 
     ``error_coordinates="euler"`` observes the paper's Euler-angle pose difference ``y = (t_E,
     Theta(R_E))``, ``Theta`` = XYZ Euler angles ordered by axis (docs/paper000.md §1.4, variant

@@ -13,6 +13,12 @@ What every sensor shares is applied here, once, for analytic and rendered sensor
   ``lost_frames`` counts consecutive lost frames (the template ends the episode past
   ``max_lost_frames``).
 
+A measurement may carry the camera ``image`` it was made from (the ``obs_type="pixels"``
+observations of :class:`~vsenvs.envs.base.ServoEnv`): it travels with the measurement, so
+latency delays it by the same periods; a dropped frame has no image, and the last image is
+held (None before the first one). A frame whose target is not detected still has its image:
+the camera took it, only the detector failed.
+
 Randomness comes from two of the episode's named streams (:mod:`vsenvs.streams`) given at
 :meth:`MeasurementChannel.reset`: the sensor's noise from ``noise``, the dropout draws from
 ``dropout``, so seeded episodes repeat and neither setting shifts the other's draws.
@@ -44,10 +50,12 @@ class Measurement:
     Attributes:
         value: the measured quantity, ``(k, ...)`` for k features or any shape for one.
         seen: bool, shape ``()`` (the whole frame) or ``(k,)`` (each feature).
+        image: the camera image taken with it, or None (no image observed, or a lost frame).
     """
 
     value: np.ndarray
     seen: np.ndarray
+    image: np.ndarray | None = None
 
     @classmethod
     def lost(cls, like: np.ndarray, seen_shape: tuple[int, ...] = ()) -> Measurement:
@@ -63,6 +71,7 @@ class Reading:
     seen: np.ndarray
     lost_frames: int
     seen_once: bool = True  #: some frame of the episode was a detection (else: ``initial``)
+    image: np.ndarray | None = None  #: the held image (None: no image delivered yet)
 
     @property
     def target_visible(self) -> bool:
@@ -127,6 +136,7 @@ class MeasurementChannel:
         self._noise: np.random.Generator | None = None  # the episode's, from each reset
         self._dropout: np.random.Generator | None = None
         self._held = np.zeros(0)
+        self._image: np.ndarray | None = None
         self._lost = 0
 
     def reset(
@@ -136,6 +146,7 @@ class MeasurementChannel:
         until the first detection; returns the first frame's reading."""
         self._noise, self._dropout = noise, dropout
         self._held = np.array(initial, dtype=float)
+        self._image = None
         self._lost, self._seen_once = 0, False
         first = self._deliver()
         self._queue = deque([first] * self.realism.latency_steps)
@@ -149,14 +160,16 @@ class MeasurementChannel:
     def _deliver(self) -> Measurement:
         frame = self.measure(self._noise)
         if self.realism.dropout > 0 and self._dropout.random() < self.realism.dropout:
-            return Measurement(frame.value, np.zeros_like(frame.seen, dtype=bool))
+            return Measurement(frame.value, np.zeros_like(frame.seen, dtype=bool))  # no image
         return frame
 
     def _hold(self, frame: Measurement) -> Reading:
         seen = np.asarray(frame.seen, dtype=bool)
         mask = seen.reshape(seen.shape + (1,) * (self._held.ndim - seen.ndim))
         self._held = np.where(mask, frame.value, self._held)
+        if frame.image is not None:
+            self._image = frame.image
         ok = self.frame_ok(seen)
         self._lost = 0 if ok else self._lost + 1
         self._seen_once = self._seen_once or ok
-        return Reading(self._held.copy(), seen.copy(), self._lost, self._seen_once)
+        return Reading(self._held.copy(), seen.copy(), self._lost, self._seen_once, self._image)
