@@ -39,6 +39,18 @@ def test_every_camera_task_observes_its_sensor_camera_as_uint8_pixels(env_id):
     env.close()
 
 
+def test_the_dm_env_adapter_gives_the_image_as_a_uint8_array():
+    from vsenvs.dm_env import DmEnvAdapter
+
+    adapter = DmEnvAdapter(gym.make(PBVS, obs_type="pixels"), seed=0)
+    spec = adapter.observation_spec()
+    assert spec.shape == (84, 84, 3) and spec.dtype == np.uint8
+    assert spec.minimum.min() == 0 and spec.maximum.max() == 255
+    observation = adapter.step(np.zeros(6)).observation  # the first step resets
+    spec.validate(observation)
+    adapter.close()
+
+
 def test_pixel_size_is_width_by_height_and_state_pixels_keeps_the_state():
     env = gym.make(PBVS, obs_type="pixels", pixel_size=(64, 48))
     assert env.observation_space.shape == (48, 64, 3)
