@@ -5,6 +5,7 @@ import pickle
 import re
 import warnings
 
+import cv2
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -16,7 +17,7 @@ from stable_baselines3.common.monitor import Monitor
 
 import vsenvs
 from controllers import PBVSMFPT, PBVSGradient, nonsingularity
-from controllers.geometry import euler_xyz, inverse, log_so3, pose, rot_xyz
+from controllers.geometry import euler_xyz, inverse, log_so3, pose
 from vsenvs.envs import pbvs_arm, pbvs_tracking
 from vsenvs.envs.pbvs_arm import (
     RPY_BOUNDS,
@@ -407,12 +408,10 @@ def test_gradient_calibration_error_arguments_are_validated(kwargs, error):
         PBVSGradient.from_env(env, **kwargs)
 
 
-def test_rendered_sensor_episodes_repeat_and_a_board_jump_is_found_again():
+def test_rendered_sensor_episodes_repeat():
     """The image search starts near the previous frame's corners: that state is reset with
-    the episode (same seed, same episode after another one), and a board that jumps out of
-    the search region is found by the whole-image search."""
+    the episode (same seed, same episode after another one)."""
     env = gym.make("vsenvs/PBVSArm-v1", sensor="image", image_size=(640, 480))
-    base = env.unwrapped
 
     def trace(seed):
         out = [env.reset(seed=seed)[0]]
@@ -423,12 +422,93 @@ def test_rendered_sensor_episodes_repeat_and_a_board_jump_is_found_again():
     first = trace(3)
     assert not np.allclose(trace(4), first)
     np.testing.assert_array_equal(trace(3), first)
-    # A 15 cm, 0.5 rad jump in the board plane: its corners leave the search region.
-    base.set_target_pose(base.T_world_board @ pose(rot_xyz([0.0, 0.0, 0.5]), [-0.15, 0.0, 0.0]))
+    env.close()
+
+
+def _record_frames_and_searches(monkeypatch, base) -> tuple[list, list]:
+    """Every frame the sensor renders, and the shape of every image the board is searched in."""
+    frames, shapes = [], []
+    render, find = base.sim.render, cv2.findChessboardCorners
+
+    def rendering(*args):
+        frames.append(render(*args))
+        return frames[-1]
+
+    def searching(image, *args, **kwargs):
+        shapes.append(image.shape)
+        return find(image, *args, **kwargs)
+
+    monkeypatch.setattr(base.sim, "render", rendering)
+    monkeypatch.setattr(cv2, "findChessboardCorners", searching)
+    return frames, shapes
+
+
+def test_rendered_tracking_detects_what_the_whole_image_search_does(monkeypatch):
+    """At the default 1280x1024, on every frame of random-action episodes at the action bound,
+    a board pushed partly out of view until the episode ends and the next episode, the
+    tracked search (around the previous corners, the whole image where it misses) finds the
+    board exactly where the whole-image search of the same frame does, at the same corners
+    (0.01 px; the refinement stops at 1e-3 px); each episode's first frame is searched whole."""
+    env = gym.make("vsenvs/PBVSArm-v1", sensor="image")
+    base = env.unwrapped
+    assert (base.camera.width, base.camera.height) == (1280, 1024)
+    frames, shapes = _record_frames_and_searches(monkeypatch, base)
+    rng = np.random.default_rng(5)
+    env.reset(seed=5)
+    found, lost, starts, gaps, pushed = 0, 0, 1, [], False
+    for k in range(30):
+        tracked = base.board_camera._last
+        whole = checkerboard.detect_corners(frames[-1], base.board)
+        assert (tracked is None) == (whole is None)
+        if whole is None:
+            lost += 1
+        else:
+            found += 1
+            gaps.append(np.abs(tracked - whole).max())
+        if k == 14:  # 0.25 m aside: the board's far side leaves the image
+            base.set_target_pose(base.T_world_board @ pose(np.eye(3), [0.25, 0.0, 0.0]))
+            pushed = True
+        action = np.zeros(6) if pushed else rng.uniform(-1, 1, 6)
+        _, _, terminated, truncated, _ = env.step(action.astype(np.float32))
+        if terminated or truncated:
+            shapes.clear()
+            env.reset()
+            starts, pushed = starts + 1, False
+            assert shapes == [(1024, 1280)]  # a new episode: the whole image, first
+    assert found >= 15 and lost >= 4 and starts >= 2 and max(gaps) < 0.01
+    env.close()
+
+
+def test_a_board_jumping_out_of_the_search_region_is_found_in_the_whole_image(monkeypatch):
+    """The search region around the last corners misses a board set 0.3 m aside, still in
+    view (fovy 90 deg: the region is narrower than the image); the whole-image search finds
+    it, at the corners it finds alone."""
+    env = gym.make("vsenvs/PBVSArm-v1", sensor="image", fovy_deg=90.0)
+    base = env.unwrapped
+    env.reset(seed=0)
+    frames, shapes = _record_frames_and_searches(monkeypatch, base)
     near = base.board_camera._last
+    x0, y0, x1, y1 = checkerboard._search_region(near, base.board, (1024, 1280))
+    assert (x1 - x0) * (y1 - y0) < 0.8 * 1280 * 1024
+    T_world_camera = base.sim.camera_pose(base.board_camera.name)
+
+    def corners_after(aside):  # the true corners of the board moved ``aside`` (m, board x, y)
+        T_world_board = base.T_world_board @ pose(np.eye(3), [*aside, 0.0])
+        T_c_o = inverse(T_world_camera) @ T_world_board
+        return checkerboard.keypoint_corners(T_c_o, base.camera, base.board), T_world_board
+
+    for aside in ([0.3, 0.0], [-0.3, 0.0], [0.0, 0.3], [0.0, -0.3]):
+        pixels, T_world_board = corners_after(aside)
+        if pixels is not None and np.any((pixels < (x0, y0)) | (pixels >= (x1, y1))):
+            break
+    else:
+        raise AssertionError("no 0.3 m jump leaves the search region in view")
+    base.set_target_pose(T_world_board)
     info = env.step(np.zeros(6, np.float32))[4]
-    x0, y0, x1, y1 = checkerboard._search_region(near, base.board, (480, 640))
     u, v = base.board_camera._last.T
     assert np.any((u < x0) | (u >= x1) | (v < y0) | (v >= y1)) and info["target_visible"]
+    assert shapes == [(y1 - y0, x1 - x0), (1024, 1280)]
+    whole = checkerboard.detect_corners(frames[-1], base.board)
+    assert np.abs(base.board_camera._last - whole).max() < 0.01
     np.testing.assert_allclose(info["error_measured"], info["error_true"], atol=2e-3)
     env.close()

@@ -56,16 +56,21 @@ __all__ = [
 ]
 
 TEXTURE_PIXELS_PER_SQUARE = 100
-#: The whole-image search: adaptive thresholds after the histogram one fails (uneven light),
-#: and a quick rejection of frames without a board.
-_WHOLE_IMAGE_FLAGS = (
-    cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK
-)
+#: The search (whole image and region alike): OpenCV's histogram binarisation, then one global
+#: threshold, each at 0-7 dilations, without the adaptive thresholds (six block sizes at every
+#: dilation, for uneven light a rendered frame does not have) or the quick rejection
+#: (``CALIB_CB_FAST_CHECK``: half the search time on a frame with the whole board, and it does
+#: not reject a partial one). On 552 rendered 1280x1024 frames of random-action episodes it
+#: finds the board in 436 of the 437 where the adaptive search did, and in one frame more (the
+#: board touching the image border); a frame without the whole board, the costly one (every
+#: threshold and dilation is tried), takes 0.25x the time.
+_SEARCH_FLAGS = 0
 #: The search region around the previous corners (:func:`_search_region`): growth of their
-#: bounding box per side, as a fraction of its larger side and in corner spacings. On 447
-#: rendered 640x480 frames of random-action and servoing episodes it never missed a board the
-#: whole-image search found.
-_REGION_GROWTH, _REGION_SQUARES = 0.2, 1.5
+#: bounding box per side, as a fraction of its larger side (the board's motion over a frame),
+#: and in corner spacings (the outer squares and the white around them). At the arm's action
+#: bound (0.25 m/s, 0.5 rad/s per axis, 0.15 s frames) a corner moved at most 0.42 of that
+#: side between two frames (383 pairs of random-action frames, 1280x1024, fovy 60 deg).
+_REGION_GROWTH, _REGION_SQUARES = 0.45, 1.5
 _SQRT2 = math.sqrt(2.0)
 
 
@@ -198,28 +203,28 @@ def detect_corners(
 ) -> np.ndarray | None:
     """Inner corners of ``board`` found in an RGB ``(H, W, 3)`` or gray ``(H, W)`` uint8 image.
 
-    ``cv2.findChessboardCorners`` then ``cv2.cornerSubPix`` on the whole image; OpenCV's order
-    is then matched to :meth:`Checkerboard.object_points` (printed face towards the camera, the
-    black square outside corner 0). Returns ``(N, 2)`` float pixels or None when the board is
-    not found.
+    ``cv2.findChessboardCorners`` (:data:`_SEARCH_FLAGS`) then ``cv2.cornerSubPix`` on the whole
+    image; OpenCV's order is then matched to :meth:`Checkerboard.object_points` (printed face
+    towards the camera, the black square outside corner 0). Returns ``(N, 2)`` float pixels or
+    None when the board is not found.
 
     ``near``: the corners ``(N, 2)`` of the previous frame (a tracker's state), or None. The
-    board is then first searched in the region around them (:func:`_search_region`), without
-    the whole-image search's quick rejection and adaptive thresholds (the board was just
-    there), which halves the time of a 640x480 frame; where it is not found there, the whole
-    image is searched as without ``near``. The corners are the same either way (refined on
-    the whole image, to the refinement's 1e-3 px).
+    board is then first searched in the region around them (:func:`_search_region`), the
+    corners found there offset back to the image; where it is not found there, the whole image
+    is searched as without ``near`` (unless the region is the whole image). The refinement runs
+    on the whole image either way, so the corners are those of the whole-image search to the
+    refinement's 1e-3 px (``tests/test_checkerboard.py``, ``tests/test_pbvs_env.py``).
     """
     gray = _gray(image)
     region = None if near is None else _search_region(near, board, gray.shape)
     corners = None
     if region is not None:
         x0, y0, x1, y1 = region
-        corners = _find_grid(gray[y0:y1, x0:x1], board, 0)
+        corners = _find_grid(gray[y0:y1, x0:x1], board)
         if corners is not None:
             corners += np.array([x0, y0], dtype=np.float32)
-    if corners is None:
-        corners = _find_grid(gray, board, _WHOLE_IMAGE_FLAGS)
+    if corners is None and region != (0, 0, gray.shape[1], gray.shape[0]):
+        corners = _find_grid(gray, board)
     if corners is None:
         return None
     spacing = np.min(
@@ -274,9 +279,10 @@ def estimate_pose(
     return T_c_o if _SQRT2 * float(errors[0, 0]) <= max_rms_px else None
 
 
-def _find_grid(gray: np.ndarray, board: Checkerboard, flags: int) -> np.ndarray | None:
+def _find_grid(gray: np.ndarray, board: Checkerboard) -> np.ndarray | None:
     """``cv2.findChessboardCorners`` of ``board`` in ``gray``: ``(N, 1, 2)`` float32 or None."""
-    found, corners = cv2.findChessboardCorners(gray, (board.cols, board.rows), flags=flags)
+    size = (board.cols, board.rows)
+    found, corners = cv2.findChessboardCorners(gray, size, flags=_SEARCH_FLAGS)
     if not found or corners is None or len(corners) != board.cols * board.rows:
         return None
     return np.ascontiguousarray(corners.reshape(-1, 1, 2), dtype=np.float32)
