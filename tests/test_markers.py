@@ -2,12 +2,14 @@
 
 import colorsys
 
+import cv2
 import numpy as np
 import pytest
 from render_scene import render_rgbd, scene_xml
 
 from controllers.geometry import inverse
-from vsenvs.camera import CameraModel, transform_points
+from vsenvs.camera import CameraModel, blob_depth, transform_points
+from vsenvs.sensors import markers
 from vsenvs.sensors.markers import detect_markers, marker_colors
 
 RADIUS = 0.006
@@ -89,3 +91,55 @@ def test_bad_input_raises(kwargs):
     camera = CameraModel.from_fovy(64, 48, 45.0)
     with pytest.raises(ValueError):
         detect_markers(np.zeros((48, 64, 3), np.uint8), np.ones((48, 64)), camera, **kwargs)
+
+
+def _whole_image_markers(rgb, depth, camera, colors, radius, min_pixels=12):
+    """The reference: each marker's blobs labelled over the whole image (002 Eq. (2) after)."""
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV_FULL)
+    hues = markers._marker_hues(colors)
+    hue = hsv[..., 0] * (360.0 / 256.0)
+    coloured = (hsv[..., 1] >= 127.5) & (hsv[..., 2] >= 25.5)
+    distance = np.abs((hue[..., None] - hues + 180.0) % 360.0 - 180.0)
+    nearest = np.argmin(distance, axis=2)
+    close = coloured & (np.min(distance, axis=2) <= markers._hue_tolerance(hues))
+    points = np.full((len(hues), 3), np.nan)
+    for k in range(len(hues)):
+        count, labels, stats, _ = cv2.connectedComponentsWithStats(
+            (close & (nearest == k)).astype(np.uint8), connectivity=8
+        )
+        if count < 2 or stats[1:, cv2.CC_STAT_AREA].max() < min_pixels:
+            continue
+        found = blob_depth(depth, labels == 1 + np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+        if found is not None:
+            points[k] = camera.sphere_centres(found[0][None], [found[1]], radius)[0]
+    return points
+
+
+def test_each_marker_is_labelled_in_its_box_as_in_the_whole_image():
+    """Labelling each marker's pixels in their bounding box (grown by 4 px) gives the points
+    of labelling the whole image: on discs at random places, touching the image border or
+    0-5 px from it, some beside a smaller or a larger second disc of their colour."""
+    camera = CameraModel.from_fovy(640, 480, 45.0)
+    rng = np.random.default_rng(0)
+    u, v = np.meshgrid(np.arange(640), np.arange(480))
+    edges = 0
+    for _ in range(30):
+        rgb = np.full((480, 640, 3), 128, np.uint8)
+        for color in COLORS:
+            r = int(rng.integers(2, 12))
+            x, y = rng.integers(0, 640), rng.integers(0, 480)
+            if rng.random() < 0.4:  # on or near an edge
+                x = int(rng.choice([r + rng.integers(-1, 6), 639 - r - rng.integers(-1, 6)]))
+            tint = tuple(int(c) for c in np.rint(255 * color * rng.uniform(0.6, 1.0)))
+            cv2.circle(rgb, (int(x), int(y)), r, tint, -1)
+            if rng.random() < 0.5:  # a second disc of the same colour
+                x2, y2 = rng.integers(0, 640), rng.integers(0, 480)
+                cv2.circle(rgb, (int(x2), int(y2)), int(rng.integers(2, 12)), tint, -1)
+            edges += min(x, 639 - x) <= r + 5
+        depth = 0.4 + 1e-4 * u + 2e-4 * v
+        depth[rng.random(depth.shape) < 0.05] = np.nan
+        points, visible = detect_markers(rgb, depth, camera, COLORS, radius=RADIUS)
+        reference = _whole_image_markers(rgb, depth, camera, COLORS, RADIUS)
+        np.testing.assert_array_equal(visible, ~np.isnan(reference[:, 0]))
+        np.testing.assert_allclose(points, reference, rtol=0, atol=1e-12)
+    assert edges >= 30

@@ -68,22 +68,46 @@ def detect_markers(
     distance = np.abs((hue[:, None] - hues[None, :] + 180.0) % 360.0 - 180.0)
     nearest = np.argmin(distance, axis=1)
     close = distance[np.arange(len(candidates)), nearest] <= _hue_tolerance(hues)
-    marker_of_pixel = np.zeros(rgb.shape[:2], np.int32)
-    marker_of_pixel.flat[candidates[close]] = nearest[close] + 1
+    rows, cols = np.divmod(candidates[close], rgb.shape[1])
+    marker = nearest[close]
     points = np.full((len(hues), 3), np.nan)
     for k in range(len(hues)):
-        mask = (marker_of_pixel == k + 1).astype(np.uint8)
-        count, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-        if count < 2:
+        mine = marker == k
+        if np.count_nonzero(mine) < min_pixels:  # then so is its largest blob
             continue
-        largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-        if stats[largest, cv2.CC_STAT_AREA] < min_pixels:
+        blob, (u0, v0) = _largest_blob(rows[mine], cols[mine], rgb.shape[:2])
+        if np.count_nonzero(blob) < min_pixels:
             continue
-        found = blob_depth(depth, labels == largest)
+        window = (slice(v0, v0 + blob.shape[0]), slice(u0, u0 + blob.shape[1]))
+        found = blob_depth(depth[window], blob)
         if found is not None:
             centroid, front = found
+            centroid = centroid + (u0, v0)
             points[k] = camera.sphere_centres(centroid[None], [front], radius)[0]
     return points, ~np.isnan(points[:, 0])
+
+
+#: Pixels around a marker's box in :func:`_largest_blob`: one keeps a blob off the box's edge
+#: unless it is on the image's, and the depth window of ``blob_depth`` (at most 3 px around
+#: the centroid) inside the box.
+_BOX_MARGIN = 4
+
+
+def _largest_blob(
+    rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]
+) -> tuple[np.ndarray, tuple[int, int]]:
+    """The largest 8-connected blob of the pixels ``(rows, cols)`` of an image of ``shape``, as
+    a mask over their bounding box grown by :data:`_BOX_MARGIN` (clipped to the image), and
+    that box's corner ``(u0, v0)``. The blobs and their order are those of the whole image's
+    (no pixel of the set is outside the box), in the time of the box's pixels."""
+    v0, u0 = max(rows.min() - _BOX_MARGIN, 0), max(cols.min() - _BOX_MARGIN, 0)
+    v1 = min(rows.max() + _BOX_MARGIN + 1, shape[0])
+    u1 = min(cols.max() + _BOX_MARGIN + 1, shape[1])
+    mask = np.zeros((v1 - v0, u1 - u0), np.uint8)
+    mask[rows - v0, cols - u0] = 1
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    return labels == largest, (int(u0), int(v0))
 
 
 def _marker_hues(colors: np.ndarray) -> np.ndarray:
