@@ -1,11 +1,13 @@
 """Red-ball RGB-D detector (paper 001 §5) on rendered MuJoCo frames."""
 
+import cv2
 import numpy as np
 import pytest
 from render_scene import render_rgbd, scene_xml
 
 from controllers.geometry import inverse
 from vsenvs.camera import CameraModel, transform_points
+from vsenvs.sensors import ball
 from vsenvs.sensors.ball import detect_ball, red_excess
 
 RADIUS = 0.02
@@ -65,3 +67,28 @@ def test_bad_input_raises(bad):
     camera = CameraModel.from_fovy(64, 48, 45.0)
     with pytest.raises(ValueError):
         bad(np.zeros((48, 64, 3), np.uint8), np.ones((48, 64)), camera)
+
+
+def test_the_dog_peak_is_the_whole_image_one():
+    """The DoG runs only around pixels of a strong red excess: its peak is that of the DoG of
+    the whole image, or both are below ``min_response`` (the detector returns None), on
+    frames of red discs and dimmer red blotches at random places, on and near the border,
+    on a faintly red floor, and on frames without anything red enough."""
+    rng = np.random.default_rng(0)
+    u, v = np.meshgrid(np.arange(640), np.arange(480))
+    found = 0
+    for trial in range(40):
+        excess = (3.0 * (v > 240) * rng.random((480, 640))).astype(np.float32)  # a warm floor
+        for _ in range(rng.integers(0, 4)):
+            r, x, y = rng.integers(2, 25), rng.integers(-10, 650), rng.integers(-10, 490)
+            level = rng.choice([20.0, 60.0, 200.0])  # a dim blotch, a shaded or a lit ball
+            excess[(u - x) ** 2 + (v - y) ** 2 <= r * r] = level
+        for sigmas, min_response in (((2.0, 16.0), 30.0), ((1.5, 9.0), 10.0), ((2.0, 16.0), 0.0)):
+            dog = cv2.GaussianBlur(excess, (0, 0), sigmas[0]) - cv2.GaussianBlur(
+                excess, (0, 0), sigmas[1]
+            )
+            peak = np.unravel_index(np.argmax(dog), dog.shape)
+            expected = None if dog[peak] < min_response else tuple(map(int, peak))
+            assert ball._dog_peak(excess, *sigmas, min_response) == expected, trial
+            found += expected is not None and min_response > 0
+    assert 20 <= found <= 70

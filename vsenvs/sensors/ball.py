@@ -62,10 +62,12 @@ def detect_ball(
     if not 0 < inner < outer:
         raise ValueError(f"sigmas_px must satisfy 0 < inner < outer, got {sigmas_px}")
     excess = red_excess(rgb)
-    dog = cv2.GaussianBlur(excess, (0, 0), inner) - cv2.GaussianBlur(excess, (0, 0), outer)
-    v, u = np.unravel_index(np.argmax(dog), dog.shape)
+    peak = _dog_peak(excess, inner, outer, min_response)
+    if peak is None:
+        return None
+    v, u = peak
     peak_depth = depth[v, u]
-    if dog[v, u] < min_response or not (np.isfinite(peak_depth) and peak_depth > 0):
+    if not (np.isfinite(peak_depth) and peak_depth > 0):
         return None
     near = np.abs(np.nan_to_num(depth, nan=np.inf) - peak_depth) <= 1.5 * radius
     mask = ((excess > min_excess) & near).astype(np.uint8)
@@ -77,3 +79,43 @@ def detect_ball(
         return None
     centre, front = found
     return camera.sphere_centres(centre[None], [front], radius)[0]
+
+
+def _dog_peak(
+    excess: np.ndarray, inner: float, outer: float, min_response: float
+) -> tuple[int, int] | None:
+    """``(v, u)`` of the DoG maximum of ``excess`` (the first in raster order), or None when it
+    is below ``min_response``: the whole image's, computed only where it can reach that.
+
+    The DoG is at most the inner blur (the outer one is >= 0 on an excess >= 0), a weighted
+    mean of the excess within the inner kernel's radius; so it reaches ``min_response`` only
+    within that radius of a pixel of excess ``>= min_response`` (0.99 of it, for the float
+    sums). The blurs run on that box grown by the outer kernel's radius (clipped to the
+    image), which gives the box the values of blurring the whole image; the box is the ball's
+    and its shading's, a few percent of a frame.
+    """
+    strong_rows, strong_cols = np.nonzero(excess >= 0.99 * min_response)
+    if strong_rows.size == 0:
+        return None
+    height, width = excess.shape
+    r_in, r_out = _gaussian_radius(inner), _gaussian_radius(outer)
+    low = np.array([strong_rows.min(), strong_cols.min()]) - r_in
+    high = np.array([strong_rows.max(), strong_cols.max()]) + r_in + 1
+    box_low, box_high = np.maximum(low, 0), np.minimum(high, (height, width))
+    crop_low = np.maximum(box_low - r_out, 0)
+    crop_high = np.minimum(box_high + r_out, (height, width))
+    crop = excess[crop_low[0] : crop_high[0], crop_low[1] : crop_high[1]]
+    dog = cv2.GaussianBlur(crop, (2 * r_in + 1,) * 2, inner) - cv2.GaussianBlur(
+        crop, (2 * r_out + 1,) * 2, outer
+    )
+    (r0, c0), (r1, c1) = box_low - crop_low, box_high - crop_low
+    dog = dog[r0:r1, c0:c1]
+    v, u = np.unravel_index(np.argmax(dog), dog.shape)
+    if dog[v, u] < min_response:
+        return None
+    return int(v + box_low[0]), int(u + box_low[1])
+
+
+def _gaussian_radius(sigma: float) -> int:
+    """Radius (px) of the kernel ``cv2.GaussianBlur`` picks for ``sigma`` on a float image."""
+    return (int(round(8 * sigma + 1)) | 1) // 2
