@@ -178,9 +178,10 @@ def target_table(rows: dict, split: dict, step_rtf: float, period: float) -> lis
     def row(env_id: str, **kwargs: Any) -> dict:
         return rows[(env_id, tuple(kwargs.items()))]
 
-    pbvs, image = (
+    pbvs, image, default = (
         row("vsenvs/PBVSArm-v1", sensor="keypoints"),
         row("vsenvs/PBVSArm-v1", sensor="image", image_size=(640, 480)),
+        row("vsenvs/PBVSArm-v1", sensor="image"),
     )
     cable = row("vsenvs/CableRobot-v1", sensor="position")
     ibvs = row("vsenvs/IBVS3D-v1", robot="ideal", sensor="points")
@@ -218,6 +219,14 @@ def target_table(rows: dict, split: dict, step_rtf: float, period: float) -> lis
             False,
             "x",
             render,
+        ),
+        (
+            "PBVS rendered 1280x1024 (the default), random actions, step / bare render",
+            default.get("step_over_render", np.nan),
+            1.3,
+            False,
+            "x",
+            f"a step takes {1e3 / default['steps_per_s']:.1f} ms (not split into parts)",
         ),
     ]
     reasons = {

@@ -147,7 +147,7 @@ def test_speed_reports_every_row_the_split_against_its_floors_and_each_target(tm
         for line in targets.splitlines()
         if "| >=" in line or "| <=" in line
     ]
-    assert len(cells) == 10
+    assert len(cells) == 11
     for verdict, why in cells:
         assert (verdict, why) == ("met", "") or (verdict.startswith("short by ") and why)
     assert "its floor (ms)" in out

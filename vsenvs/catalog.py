@@ -160,7 +160,11 @@ declare(
     },
     train_kwargs={"sensor": "keypoints"},
     quick=True,
-    speed=(({"sensor": "keypoints"}, True), ({"sensor": "image", "image_size": (640, 480)}, False)),
+    speed=(
+        ({"sensor": "keypoints"}, True),
+        ({"sensor": "image"}, False),  # the default 1280x1024
+        ({"sensor": "image", "image_size": (640, 480)}, False),
+    ),
 )
 declare(
     id="vsenvs/PBVSArmTracking-v1",
