@@ -164,6 +164,7 @@ declare(
         ({"sensor": "keypoints"}, True),
         # Pixel observations: the 84 x 84 eye-in-hand image rendered at every step.
         ({"sensor": "keypoints", "obs_type": "pixels"}, False),
+        ({"sensor": "image"}, False),  # the default 1280x1024
         ({"sensor": "image", "image_size": (640, 480)}, False),
     ),
 )
