@@ -71,7 +71,9 @@ class EpisodeResult:
 
     Errors are ``info[job.error_key]`` (a scalar the env reports, e.g. the translation error
     in m), or the norm of ``info["error_true"]`` when the job names no key; speeds are norms
-    of the normalised action.
+    of the normalised action. ``context`` is the episode's ``info["context"]`` (the plant the
+    simulation used), so ``gym.make(env_id, **kwargs, context=context)`` reset with ``seed``
+    replays it.
     """
 
     env_id: str
@@ -88,6 +90,7 @@ class EpisodeResult:
     peak_speed: float
     mean_speed: float
     saturation: float
+    context: dict[str, float]
     trace: list[float]
 
 
@@ -100,6 +103,7 @@ class _Recorder:
         self.success: list[bool] = []
         self.actions: list[np.ndarray] = []
         self.clipped: list[bool] = []
+        self.context: dict[str, float] = {}
 
     def __call__(self, local: dict[str, Any], _globals: dict[str, Any]) -> None:
         info = local["info"]
@@ -110,6 +114,7 @@ class _Recorder:
         action = np.asarray(local["actions"][local["i"]], dtype=float)
         self.actions.append(action)
         self.clipped.append(bool(np.max(np.abs(action)) >= 1.0 - 1e-6))
+        self.context = {name: float(value) for name, value in info["context"].items()}
 
 
 def _resolve(path: str) -> Any:
@@ -197,6 +202,7 @@ def _summarise(job: Job, seed: int, period: float, rec: _Recorder) -> EpisodeRes
         peak_speed=float(np.max(np.abs(actions))),
         mean_speed=float(np.mean(speeds)),
         saturation=float(np.mean(rec.clipped)),
+        context=rec.context,
         trace=rec.errors,
     )
 

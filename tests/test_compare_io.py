@@ -42,6 +42,7 @@ def _episode(policy: str, condition: str = "nominal", seed: int = 0) -> EpisodeR
         peak_speed=0.5,
         mean_speed=0.4,
         saturation=0.0,
+        context={"pulley_radius_A": 0.01},
         trace=[0.2, 0.1, 0.01],
     )
 
