@@ -2,10 +2,14 @@
 
 Each policy (the papers' classical laws, a zero-action baseline, the SB3 agents shipped in
 benchmarks/models/, and those given with --policy and --agent) plays deterministic episodes
-from the same fixed seeds, through SB3's evaluate_policy, on the nominal environment and under
+from the same fixed seeds, through SB3's evaluate_policy, on the nominal environment, under
 conditions nobody tuned for (another hand-eye pose, other pulley radii, 3x the sensor noise,
-one step of latency). The jobs are those of benchmarks/protocol.py; the files, of
-benchmarks/report.py.
+one step of latency), and on held-out plants: K episodes with context="test", each seed
+drawing its own plant from the task's held-out set (docs/contexts.md; K = 4 with --quick, 20
+by default, 100 with --full, or --plants K; the zero action, which never moves, has no such
+row). Every row reports the success rate with its Wilson 95 %
+interval, the median and p90 time to tolerance and the effort. The jobs are those of
+benchmarks/protocol.py; the files, of benchmarks/report.py.
 
 Your policy: --policy NAME=module:callable, where callable(env) returns an object with SB3's
 predict(observation, state, episode_start, deterministic) -> (action, state); the module is
@@ -16,10 +20,12 @@ protocol), under the same seeds and conditions as the built-in policies, in the 
 JSON and plots.
 
 Written to --out (default results/), each final file replaced atomically: compare.md (the
-table, also the only thing on stdout, so "compare > table.md" works), compare.json (episodes,
-protocol, package versions, git commit), compare_<env>.png (success vs time, error traces),
-with --video videos/<env>_<policy>-episode-0.mp4 (the first nominal episode, rendered, so
-slower), and compare_episodes.jsonl, where each job's episodes are appended as it finishes.
+table, also the only thing on stdout, so "compare > table.md" works), compare.json (protocol,
+package versions, git commit, and the episodes, each with its info["context"], so that
+gym.make(id, context={...}) reset with its seed replays a failure's plant), compare_<env>.png
+(success vs time, error traces), with --video videos/<env>_<policy>-episode-0.mp4 (the first
+nominal episode, rendered, so slower), and compare_episodes.jsonl, where each job's episodes
+are appended as it finishes.
 Ctrl-C or SIGTERM stops the run within seconds: the finished jobs are written, marked
 incomplete. The local workers die with this process, even if it is killed (SIGKILL).
 
@@ -130,7 +136,9 @@ def _user_agent(text: str) -> tuple[str, dict[str, Any]]:
 def _parser() -> argparse.ArgumentParser:
     parser = command_parser("compare", __doc__)
     mode = parser.add_mutually_exclusive_group()
-    mode.add_argument("--quick", action="store_true", help="CI smoke: fewer envs, 2 seeds")
+    mode.add_argument(
+        "--quick", action="store_true", help="CI smoke: fewer envs, 2 seeds, 4 held-out plants"
+    )
     mode.add_argument("--full", action="store_true", help="paper-size protocol")
     parser.add_argument(
         "--env",
@@ -157,10 +165,18 @@ def _parser() -> argparse.ArgumentParser:
     )
     seeds = parser.add_mutually_exclusive_group()
     seeds.add_argument(
-        "--seeds", type=_seeds, help="seeds of every run, nominal and conditions: 0-9 or 0,3,5"
+        "--seeds",
+        type=_seeds,
+        help="seeds of every run, nominal, conditions and held-out plants: 0-9 or 0,3,5",
     )
     seeds.add_argument(
         "--episodes", type=_positive_int, metavar="N", help="seeds 0..N-1 for every run"
+    )
+    parser.add_argument(
+        "--plants",
+        type=_positive_int,
+        metavar="K",
+        help="held-out plants: seeds 0..K-1 with context='test' (quick 4, default 20, full 100)",
     )
     where = parser.add_mutually_exclusive_group()
     where.add_argument(
@@ -203,7 +219,9 @@ def _check(
         parser.error('--ray needs Ray, which is not installed: pip install "vsenvs[ray]"')
     if args.video and importlib.util.find_spec("moviepy") is None:
         parser.error('--video needs moviepy, which is not installed: pip install "vsenvs[video]"')
-    protocol = protocol_of(args.quick, args.full, args.env, args.seeds or args.episodes)
+    protocol = protocol_of(
+        args.quick, args.full, args.env, args.seeds or args.episodes, args.plants
+    )
     missing = set(protocol["envs"]) - set(vsenvs.ENV_IDS)
     if missing:
         parser.error(f"environments not registered: {sorted(missing)}")

@@ -4,7 +4,14 @@ Everything per environment comes from its declaration (:data:`vsenvs.catalog.DEC
 the classical laws, the nominal kwargs, the robustness conditions, the error key, the quick
 flag and, for a goal variant, the task it runs on. This module adds the zero-action baseline
 and the shipped SB3 agents (:mod:`benchmarks.agents`), and turns a protocol (the seeds of the
-nominal runs and of each condition, the environments) into :class:`Job` values.
+nominal runs, of each condition and of the held-out plants, the environments) into
+:class:`Job` values.
+
+The held-out row (:data:`HELD_OUT`) plays one episode per seed on the nominal kwargs with
+``context="test"``: each seed draws its own plant from the task's held-out set
+(docs/contexts.md), so K seeds measure the policy on K plants nobody tuned or trained for
+(the zero action has no such row: it never moves, so every plant gives its nominal episode).
+The named conditions stay as rows of fixed plants.
 """
 
 from __future__ import annotations
@@ -21,7 +28,7 @@ from benchmarks.agents import shipped_agents
 from controllers import Policy
 from vsenvs.catalog import DECLARATIONS
 
-__all__ = ["POLICIES", "PROTOCOLS", "ZeroAction", "make_jobs", "protocol_of"]
+__all__ = ["HELD_OUT", "POLICIES", "PROTOCOLS", "ZeroAction", "make_jobs", "protocol_of"]
 
 
 class ZeroAction(Policy):
@@ -55,15 +62,30 @@ POLICIES: dict[str, dict[str, Callable[[gym.Env], Any]]] = {
     if (agents := shipped_agents(d.id))
 }
 
-#: The protocols: seeds of the nominal runs and of each robustness condition, environments.
+#: The condition name of the held-out row: the nominal kwargs with ``context="test"``.
+HELD_OUT = "held-out plants"
+
+#: The protocols: seeds of the nominal runs, of each robustness condition and of the held-out
+#: plants (one plant per seed), environments.
 PROTOCOLS = {
     "quick": {
         "nominal": (0, 1),
         "condition": (0,),
+        "held_out": tuple(range(4)),
         "envs": tuple(env_id for env_id in POLICIES if DECLARATIONS[env_id].quick),
     },
-    "default": {"nominal": tuple(range(5)), "condition": (0, 1), "envs": tuple(POLICIES)},
-    "full": {"nominal": tuple(range(20)), "condition": tuple(range(10)), "envs": tuple(POLICIES)},
+    "default": {
+        "nominal": tuple(range(5)),
+        "condition": (0, 1),
+        "held_out": tuple(range(20)),
+        "envs": tuple(POLICIES),
+    },
+    "full": {
+        "nominal": tuple(range(20)),
+        "condition": tuple(range(10)),
+        "held_out": tuple(range(100)),
+        "envs": tuple(POLICIES),
+    },
 }
 
 
@@ -72,9 +94,11 @@ def protocol_of(
     full: bool = False,
     envs: Iterable[str] | None = None,
     seeds: tuple[int, ...] | int | None = None,
+    plants: int | None = None,
 ) -> dict[str, Any]:
     """The quick, full or default protocol, on ``envs`` if given, with ``seeds`` (a tuple, or
-    N for 0..N-1) for every run if given."""
+    N for 0..N-1) for every run if given, and ``plants`` held-out plants (seeds 0..K-1) if
+    given."""
     if quick and full:
         raise ValueError("a protocol is quick or full, not both")
     protocol = dict(PROTOCOLS["quick" if quick else "full" if full else "default"])
@@ -83,7 +107,9 @@ def protocol_of(
     if isinstance(seeds, int):
         seeds = tuple(range(seeds))
     if seeds:
-        protocol |= {"nominal": seeds, "condition": seeds}
+        protocol |= {"nominal": seeds, "condition": seeds, "held_out": seeds}
+    if plants:
+        protocol["held_out"] = tuple(range(plants))
     return protocol
 
 
@@ -92,7 +118,8 @@ def make_jobs(
     extra: dict[str, dict[str, Any]] | None = None,
     video: Path | None = None,
 ) -> list[Job]:
-    """One job per environment x policy x condition, on the protocol's seeds.
+    """One job per environment x policy x condition (nominal, the named conditions, the
+    held-out plants), on the protocol's seeds.
 
     ``extra``: users' policies, name -> the :class:`Job` fields that build them (``factory``
     or ``agent``), run on every environment of the protocol. With ``video`` (a folder), each
@@ -113,4 +140,10 @@ def make_jobs(
                 jobs.append(
                     Job(env_id, policy, seeds, name, kwargs, condition.wrappers, key, **source)
                 )
+            if POLICIES[env_id].get(policy) is ZeroAction:
+                continue  # it never moves: on every plant its episode is the nominal one
+            held_out = {**nominal, "context": "test"}
+            jobs.append(
+                Job(env_id, policy, protocol["held_out"], HELD_OUT, held_out, (), key, **source)
+            )
     return jobs

@@ -215,7 +215,11 @@ def markdown_table(results: list[EpisodeResult]) -> str:
             f"| {med['saturation']:.0%} |"
         )
     legend = (
-        "\nSuccess: the tolerance was reached (Wilson 95 % interval). Final error: the env's "
+        "\nHeld-out plants: one episode per seed, each on its own plant drawn from "
+        'the task\'s held-out set (context="test", docs/contexts.md; the plant is each '
+        "episode's context in the JSON); the other rows are fixed plants. "
+        "Success: the tolerance was reached (Wilson 95 % interval); time to tolerance: over "
+        "the successful episodes. Final error: the env's "
         "translation error (PBVS), e_M (IBVS) or ‖e‖ (cable), in m, or the largest corner error "
         "in px (IBVS2DArm), at the last step. Effort: "
         "Σ‖a‖²·T over the episode, a the normalised action; path: Σ|Δ error| (m); "

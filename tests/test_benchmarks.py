@@ -2,19 +2,23 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import subprocess
 import sys
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
 import vsenvs
-from benchmarks import compare, protocol
+from benchmarks import compare, protocol, report
 from benchmarks._evaluation import Job, wilson_interval
 from vsenvs.catalog import DECLARATIONS, resolve
+
+CABLE = "vsenvs/CableRobot-v1"
 
 
 def test_wilson_interval_brackets_the_rate_and_stays_in_unit_interval():
@@ -39,17 +43,73 @@ def test_every_compared_env_is_declared_and_registered():
             assert all(callable(resolve(wrapper)) for wrapper in condition.wrappers)
 
 
-def test_goal_variant_agents_run_under_their_task_conditions():
+def _context(env_id: str, seed: int, **kwargs) -> dict[str, float]:
+    env = gym.make(env_id, **kwargs)
+    with contextlib.closing(env):
+        return env.reset(seed=seed)[1]["context"]
+
+
+def test_goal_variant_agents_run_under_their_task_conditions_and_plants():
     goals = [goal for goal in protocol.POLICIES if DECLARATIONS[goal].kind == "goal"]
     assert goals, "no goal-variant agent shipped"
     jobs = protocol.make_jobs(protocol.PROTOCOLS["quick"])
     for goal in goals:
         task = DECLARATIONS[goal].task
         conditions = {j.condition: j for j in jobs if j.env_id == goal}
-        assert set(conditions) == {"nominal", *task.conditions}
+        assert set(conditions) == {"nominal", *task.conditions, protocol.HELD_OUT}
         assert conditions["nominal"].env_kwargs == dict(task.nominal)
         assert conditions["nominal"].error_key == task.error_key
+        held_out = conditions[protocol.HELD_OUT]
+        assert held_out.env_kwargs == {**task.nominal, "context": "test"}
+        assert held_out.error_key == task.error_key
         assert all(name.endswith("+ HER") for name in protocol.POLICIES[goal])
+        # The same seed draws the same held-out plant on the variant as on its task.
+        for seed in held_out.seeds[:2]:
+            kwargs = held_out.env_kwargs
+            assert _context(goal, seed, **kwargs) == _context(task.id, seed, **kwargs)
+
+
+def test_every_protocol_has_a_held_out_row_per_env_and_policy_on_its_own_seeds():
+    sizes = {name: len(p["held_out"]) for name, p in protocol.PROTOCOLS.items()}
+    assert sizes["quick"] < 20 <= sizes["default"] < 100 <= sizes["full"]
+    for name in protocol.PROTOCOLS:
+        jobs = protocol.make_jobs(protocol.PROTOCOLS[name])
+        rows = {(j.env_id, j.policy) for j in jobs if j.policy != "zero action"}
+        held_out = [j for j in jobs if j.condition == protocol.HELD_OUT]
+        assert {(j.env_id, j.policy) for j in held_out} == rows and len(held_out) == len(rows)
+        for job in held_out:
+            assert job.seeds == tuple(range(sizes[name])) and not job.wrappers
+            nominal = DECLARATIONS[job.env_id].task.nominal
+            assert job.env_kwargs == {**nominal, "context": "test"}
+    # --seeds / --episodes set the plants too (one per seed).
+    assert protocol.protocol_of(seeds=3)["held_out"] == (0, 1, 2)
+
+
+def test_held_out_row_plays_one_test_plant_per_seed_and_logs_each_plant(tmp_path):
+    """One policy's held-out job on the cable robot, run and logged as ``compare`` does: each
+    logged context is the plant gym.make draws with context="test" for that seed, a fixed
+    context replays it, and the table has the row."""
+    jobs = protocol.make_jobs(protocol.protocol_of(quick=True, envs=[CABLE]))
+    job = next(j for j in jobs if j.condition == protocol.HELD_OUT and j.policy == "CableMFPT")
+    with report.EpisodeLog(tmp_path / report.LOG, resume=False) as log:
+        finished, failure = report.run_logged([job], log, workers=1, ray_address=None)
+    assert failure is None
+    logged = report.read_log(tmp_path / report.LOG)
+    assert list(logged) == [(CABLE, "CableMFPT", protocol.HELD_OUT, s) for s in job.seeds]
+    assert [e.context for e in logged.values()] == [e.context for e in finished[0]]
+    nominal = _context(CABLE, 0, **DECLARATIONS[CABLE].nominal)
+    contexts = []
+    for (*_, seed), episode in logged.items():
+        drawn = _context(CABLE, seed, **job.env_kwargs)
+        assert episode.context.keys() == drawn.keys() == nominal.keys()
+        assert episode.context == pytest.approx(drawn, rel=1e-12, abs=1e-15)
+        replayed = _context(CABLE, seed, **DECLARATIONS[CABLE].nominal, context=episode.context)
+        assert replayed == pytest.approx(episode.context, rel=1e-12, abs=1e-15)
+        contexts.append(tuple(episode.context.values()))
+    assert len(set(contexts)) == len(job.seeds) and tuple(nominal.values()) not in contexts
+    k = sum(e.success for e in logged.values())
+    row = f"| CableRobot-v1 | CableMFPT | {protocol.HELD_OUT} | {k}/{len(job.seeds)} ("
+    assert row in report.markdown_table(list(logged.values()))
 
 
 @pytest.mark.slow
@@ -58,12 +118,19 @@ def test_quick_comparison_has_a_row_for_every_policy_and_environment(tmp_path, c
     table = (tmp_path / "compare.md").read_text()
     for env_id in protocol.PROTOCOLS["quick"]["envs"]:
         for policy in protocol.POLICIES[env_id]:
-            row = f"| {env_id.removeprefix('vsenvs/')} | {policy} | nominal |"
-            assert row in table
+            for condition in ("nominal", protocol.HELD_OUT):
+                row = f"| {env_id.removeprefix('vsenvs/')} | {policy} | {condition} |"
+                expected = not (policy == "zero action" and condition == protocol.HELD_OUT)
+                assert (row in table) == expected, row
     payload = json.loads((tmp_path / "compare.json").read_text())
     assert payload["provenance"]["git_commit"]
     episodes = payload["episodes"]
     assert all(e["steps"] > 0 for e in episodes)
+    held_out = [e for e in episodes if e["condition"] == protocol.HELD_OUT]
+    assert len(held_out) == len(protocol.PROTOCOLS["quick"]["held_out"]) * sum(
+        len(set(protocol.POLICIES[env_id]) - {"zero action"})
+        for env_id in protocol.PROTOCOLS["quick"]["envs"]
+    )
     # The classical laws reach the tolerance on the nominal quick protocol; zero action does not.
     nominal = [e for e in episodes if e["condition"] == "nominal"]
     assert not any(e["success"] for e in nominal if e["policy"] == "zero action")

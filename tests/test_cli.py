@@ -78,6 +78,7 @@ def test_command_help_is_plain_text(command, capsys):
         (["--seeds", "0,0"], "--seeds: expected"),
         (["--seeds", "0", "--episodes", "3"], "not allowed with"),
         (["--episodes", "0"], "--episodes: must be an integer >= 1"),
+        (["--plants", "0"], "--plants: must be an integer >= 1"),
         (["--resume", "--overwrite"], "not allowed with"),
     ],
 )
@@ -108,7 +109,7 @@ def test_a_missing_optional_extra_is_an_argparse_error_naming_it(
 def _protocol(argv: list[str]) -> dict:
     """The protocol ``compare argv`` runs (as its checks select it)."""
     args = compare._parser().parse_args(argv)
-    return protocol_of(args.quick, args.full, args.env, args.seeds or args.episodes)
+    return protocol_of(args.quick, args.full, args.env, args.seeds or args.episodes, args.plants)
 
 
 def test_seeds_and_episodes_override_the_protocol_and_env_restricts_it():
@@ -116,6 +117,9 @@ def test_seeds_and_episodes_override_the_protocol_and_env_restricts_it():
     assert protocol["envs"] == ("vsenvs/CableRobot-v1",)
     assert protocol["nominal"] == protocol["condition"] == (3, 4, 5)
     assert _protocol(["--episodes", "3", "--full"])["condition"] == (0, 1, 2)
+    assert _protocol(["--episodes", "3"])["held_out"] == (0, 1, 2)
+    plants = _protocol(["--quick", "--seeds", "3-5", "--plants", "7"])
+    assert plants["held_out"] == tuple(range(7)) and plants["nominal"] == (3, 4, 5)
     with pytest.raises(ValueError, match="quick or full"):
         protocol_of(quick=True, full=True)
     jobs = make_jobs(
