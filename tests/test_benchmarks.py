@@ -183,14 +183,14 @@ def test_users_policy_and_agent_run_under_the_builtin_protocol_and_stdout_is_the
     assert run.stdout.startswith(table)
     rest = run.stdout[len(table) :].split()
     assert rest[::2] == ["wrote"] * (len(rest) // 2) and len(rest) >= 8
-    # Same protocol, seeds and conditions: the user's copy of a law and of a shipped agent give
-    # the built-in episodes exactly.
+    # Same protocol, seeds, conditions and plants: the user's copy of a law and of a shipped
+    # agent give the built-in episodes exactly.
     episodes = json.loads((out / "compare.json").read_text())["episodes"]
 
     def of(policy):
         return [{**e, "policy": None} for e in episodes if e["policy"] == policy]
 
-    assert of("mine") == of("CableMFPT") and len(of("mine")) == 4
+    assert of("mine") == of("CableMFPT") and len(of("mine")) == 5  # 3 conditions, held-out
     assert of("theirs") == of("SB3 PPO")
     assert any("mine" in line for line in (out / "compare_episodes.jsonl").read_text().splitlines())
 
