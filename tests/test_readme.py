@@ -56,6 +56,8 @@ def test_every_generated_result_block_is_its_source(tmp_path):
 
     stale = [p.name for p in results.documents() if results.render(p.read_text()) != p.read_text()]
     assert not stale, f"stale generated blocks in {stale}: run python -m benchmarks results"
+    summary = results.RESULTS / "summary.md"
+    assert summary.read_text() == results.rendered_summary(), "run python -m benchmarks results"
     (tmp_path / "r.md").write_text("# A\n\n## Table 1 (x)\n\n| a |\n\n## Next\n\nno\n")
     block = '<!-- generated: r.md "Table 1" -->\nold\n<!-- end generated -->'
     assert "| a |\n<!-- end" in results.render(block, tmp_path)
