@@ -38,6 +38,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 from tqdm import tqdm
 
 import vsenvs  # noqa: F401  (registers the environment IDs, also in worker processes)
+from benchmarks._ray import ray_map
 
 PolicyFactory = Callable[[gym.Env], Any]
 
@@ -294,42 +295,11 @@ def _run_on_pool(jobs: list[Job], workers: int) -> Iterator[tuple[int, list[Epis
 
 
 def _run_on_ray(jobs: list[Job], address: str) -> Iterator[tuple[int, list[EpisodeResult]]]:
-    """The jobs as Ray tasks.
-
-    Uploaded to the cluster: the packages vsenvs, controllers and benchmarks (its shipped
-    agents included, no plots) and the modules of users' policies; a user's zip is read from
-    its path on the worker. The results come back unpickled: use a cluster you trust.
-    """
-    import ray  # optional: pip install "vsenvs[ray]"
-
-    ray.init(address=address, runtime_env={"py_modules": _modules(jobs), "excludes": _EXCLUDES})
-    task = ray.remote(run_job)
-    pending = {task.remote(job): n for n, job in enumerate(jobs)}
-    try:
-        while pending:
-            done, _ = ray.wait(list(pending), num_returns=1)
-            yield pending.pop(done[0]), ray.get(done[0])
-    finally:
-        for ref in pending:
-            ray.cancel(ref, force=True)
-        ray.shutdown()
-
-
-_EXCLUDES = ["__pycache__", "*.png", "*.pyc"]
-
-
-def _modules(jobs: list[Job]) -> list[str]:
-    """Folders (or files) of the top-level packages the jobs import, for Ray's ``py_modules``."""
-    names = {"vsenvs", "controllers", "benchmarks"}
-    names |= {job.factory.split(":")[0].split(".")[0] for job in jobs if job.factory}
-    paths = []
-    for name in sorted(names):
-        spec = importlib.util.find_spec(name)
-        if spec is None or spec.origin is None:
-            raise ModuleNotFoundError(f"no module named {name!r} to upload to the cluster")
-        locations = spec.submodule_search_locations
-        paths.append(str(Path(spec.origin).parent if locations else Path(spec.origin)))
-    return paths
+    """The jobs as Ray tasks (:func:`benchmarks._ray.ray_map`): the modules of users'
+    policies are uploaded with the project's packages; a user's zip is read from its path on
+    the worker."""
+    users = {job.factory.split(":")[0].split(".")[0] for job in jobs if job.factory}
+    return ray_map(run_job, jobs, address, users)
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:

@@ -59,7 +59,7 @@ from typing import Any
 import gymnasium as gym
 
 import vsenvs
-from benchmarks import command_parser
+from benchmarks import command_parser, seed_set
 from benchmarks.agents import zip_agent
 from benchmarks.protocol import POLICIES, make_jobs, protocol_of
 from benchmarks.report import (
@@ -83,23 +83,6 @@ def _positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text}")
     return value
-
-
-def _seeds(text: str) -> tuple[int, ...]:
-    """``0-9`` (inclusive) or ``0,3,5``: distinct seeds >= 0."""
-    try:
-        if re.fullmatch(r"\d+-\d+", text):
-            first, last = map(int, text.split("-"))
-            seeds = tuple(range(first, last + 1))
-        else:
-            seeds = tuple(int(s) for s in text.split(","))
-    except ValueError:
-        seeds = ()
-    if not seeds or min(seeds) < 0 or len(set(seeds)) < len(seeds):
-        raise argparse.ArgumentTypeError(
-            f"expected FIRST-LAST or S1,S2,... (distinct, >= 0): {text!r}"
-        )
-    return seeds
 
 
 def _named(text: str) -> tuple[str, str]:
@@ -172,7 +155,7 @@ def _parser() -> argparse.ArgumentParser:
     seeds = parser.add_mutually_exclusive_group()
     seeds.add_argument(
         "--seeds",
-        type=_seeds,
+        type=seed_set,
         help="seeds of every run, nominal, conditions and held-out plants: 0-9 or 0,3,5",
     )
     seeds.add_argument(
