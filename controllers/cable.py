@@ -98,8 +98,8 @@ class CableMFPT(Policy):
         action_scale: rad/s per unit action (the env's ``action_scale``).
         control_period: seconds each command is held (the env's ``control_period``).
         sigma: sign pattern of ``dp/dl``, default Eq. (12).
-        alpha, beta: bounds of Eq. (13) on ``|J_ik|`` (dimensionless); only ``beta / alpha``
-            matters, Eq. (15).
+        alpha: lower bound of Eq. (13) on ``|J_ik|`` (dimensionless).
+        beta: upper bound of Eq. (13) on ``|J_ik|``; only ``beta / alpha`` matters, Eq. (15).
 
     Raises:
         TypeError: a non-numeric argument (named in the message).

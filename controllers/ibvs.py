@@ -365,7 +365,8 @@ class IBVSLyapunovGain(_IBVSPolicy):
         n_points: number of feature points n.
         action_scale: the env's ``action_scale`` (6,), m/s and rad/s per unit action.
         control_period: sampling period T (s).
-        e_L, e_H: landing thresholds (m), defaults 2 mm and 5 mm (Section V-C).
+        e_L: lower landing threshold (m), default 2 mm (Section V-C).
+        e_H: upper landing threshold (m), default 5 mm (Section V-C).
         mu: landing floor in (0, 1]; default ``0.25/sqrt(n)``.
         alpha_floor: |e_I| (m) below which ``alpha = 1`` (docs/paper002.md §3.3 step 2).
 

@@ -40,7 +40,7 @@ CORE = {
     "opencv-python-headless",
     "dm-env",
 }
-EXTRAS = {"rl", "bench", "video", "ray", "dm-control", "test"}
+EXTRAS = {"rl", "bench", "video", "ray", "dm-control", "docs", "test"}
 NOT_CORE = {"torch", "stable-baselines3", "sb3-contrib", "rl-zoo3", "matplotlib", "tqdm", "ray"}
 
 pytestmark = pytest.mark.slow
@@ -133,7 +133,15 @@ def test_wheel_declares_a_lean_core_the_extras_and_the_version(wheel):
                 todo.extend(r.extras - selected)
     assert selected == EXTRAS
     everything = set().union(*(_requirements(metadata, extra) for extra in EXTRAS))
-    direct = NOT_CORE - {"torch"} | {"moviepy", "dm-control", "pytest", "ruff", "hypothesis"}
+    direct = NOT_CORE - {"torch"} | {
+        "moviepy",
+        "dm-control",
+        "pytest",
+        "ruff",
+        "hypothesis",
+        "mypy",
+    }
+    direct |= {"mkdocs", "mkdocs-material", "mkdocstrings", "mkdocs-gen-files"}
     assert direct <= {canonicalize_name(r.name) for r in everything}
 
 
