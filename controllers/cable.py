@@ -80,7 +80,7 @@ def interval_min_norm_point(e: np.ndarray, lower: np.ndarray, upper: np.ndarray)
     return np.where(m_lo > 0.0, m_lo, np.where(m_hi < 0.0, m_hi, 0.0))
 
 
-class CableMFPT(Policy):
+class CableMFPT(Policy[np.ndarray]):
     """MFPT for the cable robot: ``dtheta_k = -gamma w*(e_k)`` (paper 001 Thm. 1, docs/paper001.md
     §2.5).
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
 __all__ = [
@@ -115,7 +116,7 @@ def norm(v: np.ndarray) -> float:
 _IDENTITY4 = np.eye(4)
 
 
-def pose(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+def pose(R: ArrayLike, t: ArrayLike) -> np.ndarray:
     """4x4 homogeneous transform from a rotation ``R`` and a translation ``t`` (m)."""
     T = _IDENTITY4.copy()  # half the cost of np.eye(4), on every pose of every step
     T[:3, :3] = R
@@ -189,7 +190,7 @@ def adjoint(T: np.ndarray) -> np.ndarray:
     return A
 
 
-def rot_xyz(angles: np.ndarray) -> np.ndarray:
+def rot_xyz(angles: ArrayLike) -> np.ndarray:
     """``R_x(a) R_y(b) R_z(c)`` for ``angles = (a, b, c)`` (rad), intrinsic x-y'-z''."""
     return Rotation.from_euler("XYZ", np.asarray(angles, dtype=float)).as_matrix()
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from abc import abstractmethod
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, TypeVar
 
 import numpy as np
 
@@ -289,7 +289,10 @@ def _check_limits(v_max: float, w_max: float) -> None:
         raise ValueError(f"velocity limits must be positive, got v^M={v_max!r}, w^M={w_max!r}")
 
 
-class _IBVSPolicy(Policy):
+_Law = TypeVar("_Law", bound="_IBVSPolicy")
+
+
+class _IBVSPolicy(Policy[dict[str, np.ndarray]]):
     """Shared part of the two laws: ``nu_k = -lambda_k L^+ e_k`` (Eq. (25)) from a Dict obs.
 
     Subclasses choose the gain ``lambda_k`` (1/s) in :meth:`gain`. The laws are not
@@ -317,7 +320,7 @@ class _IBVSPolicy(Policy):
         self.alpha_floor = alpha_floor
 
     @classmethod
-    def from_env(cls, env: Any, **kwargs: Any) -> _IBVSPolicy:
+    def from_env(cls: type[_Law], env: Any, **kwargs: Any) -> _Law:
         """The law for ``env`` (a Gymnasium env, through wrappers, or a VecEnv).
 
         ``action_scale``, ``control_period`` and n (from the ``target`` observation) are read

@@ -48,7 +48,7 @@ def point_interaction_matrix(features: np.ndarray, depths: np.ndarray) -> np.nda
     return L
 
 
-class IBVS2DClassic(Policy):
+class IBVS2DClassic(Policy[dict[str, np.ndarray]]):
     """Classical 2-D IBVS ``nu = -lambda L^+ e``, ``e = s - s*`` (Chaumette & Hutchinson, Eq. (5)).
 
     ``L`` is chosen by ``depth``: ``"current"`` ``L(s, Z)`` with the observed depth estimates
@@ -135,6 +135,7 @@ class IBVS2DClassic(Policy):
         """The ``L`` (2n, 6) the law inverts, for ``s`` = ``features``, ``s*`` = ``target``."""
         if self.depth == "current":
             return point_interaction_matrix(features, depths)
+        assert self.target_depths is not None  # required unless depth="current" (__init__)
         L_star = point_interaction_matrix(target, self.target_depths)
         if self.depth == "desired":
             return L_star

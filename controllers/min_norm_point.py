@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import qpsolvers
@@ -33,7 +34,7 @@ __all__ = ["DYNAMIC_RANGE", "QP_FORMS", "certificate", "min_norm_point", "min_no
 QP_FORMS = ("lifted", "dense")
 
 # Tight tolerances for the backends whose option names are known; others use their defaults.
-_QP_OPTIONS: dict[str, dict[str, float]] = {
+_QP_OPTIONS: dict[str, dict[str, Any]] = {
     "piqp": {
         "eps_abs": 1e-11,
         "eps_rel": 1e-11,
@@ -60,7 +61,7 @@ _AFFINE_TOL = 1e-14  # |p - q|^2 at or below this times max(|p|^2, |q|^2): p, q 
 def min_norm_point(
     points: np.ndarray,
     return_weights: bool = False,
-    start: Sequence[int] | None = None,
+    start: Sequence[int] | np.ndarray | None = None,
 ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Exact minimum-norm point ``w*`` of ``conv{points}`` (docs/conventions.md §0; paper 000 Eq.
     (36)).
@@ -209,7 +210,7 @@ def _points(points: np.ndarray) -> np.ndarray:
     return P
 
 
-def _start_indices(start: Sequence[int] | None, n: int) -> list[int]:
+def _start_indices(start: Sequence[int] | np.ndarray | None, n: int) -> list[int]:
     """``start`` as sorted unique indices into ``n`` points; TypeError or ValueError naming it."""
     if start is None:
         return []
@@ -324,6 +325,8 @@ def _minor_cycles(
         corral = [c for c, k in zip(corral, keep, strict=True) if k]
         lam, Q = lam[keep] / lam[keep].sum(), Q[keep]
         alpha = _affine_minimiser(Q)
+        # Q is a subset of the affinely independent corral that had a minimiser, so it has one.
+        assert alpha is not None
     return corral, alpha, Q
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 import logging
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -36,7 +37,7 @@ PBVS_ACTION_SCALE = np.array([0.25, 0.25, 0.25, 0.5, 0.5, 0.5])
 numbers of the PBVS rig (tested equal; ``from_env`` reads the environment's own)."""
 
 
-class PBVSMFPT(Policy):
+class PBVSMFPT(Policy[np.ndarray]):
     """MFPT for PBVS without hand-eye calibration: ``v = -eta w*`` (Theorem 3, Eq. (30)).
 
     ``w*`` is the minimum-norm point of ``conv{M_j^T y}`` over the 512 vertices of the Jacobian
@@ -110,10 +111,11 @@ class PBVSMFPT(Policy):
     def guaranteed_rate(self) -> float | None:
         """Proven decay rate ``eta mu0^2`` of ``|y|`` (1/s; Remark 1, Eq. (34)), with the
         certified ``mu0_lower`` (docs/paper000.md §1.6); ``None`` for ``"euler"`` coordinates,
-        where Eq. (34) holds only at the goal."""
+        where Eq. (34) holds only at the goal, and without translation bounds (no ``mu0``)."""
         if self.error_coordinates == "euler":
             return None
-        return self.eta * self.certificate.mu0_lower**2
+        mu0 = self.certificate.mu0_lower
+        return None if mu0 is None else self.eta * mu0**2
 
     @classmethod
     def from_env(
@@ -156,7 +158,7 @@ class PBVSMFPT(Policy):
         return cls(rpy_bounds, xyz_bounds, eta=eta, action_scale=scale, **kwargs)
 
     def min_norm_direction(
-        self, y: np.ndarray, start: np.ndarray | None = None
+        self, y: np.ndarray, start: Sequence[int] | np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """``w* = (M*)^T y`` (Eq. (31)) and the support of its weights (Eq. (37)).
 
@@ -176,7 +178,7 @@ class PBVSMFPT(Policy):
         return -self.eta * self.min_norm_direction(np.asarray(observation, dtype=float))[0], memory
 
 
-class PBVSGradient(Policy):
+class PBVSGradient(Policy[np.ndarray]):
     """Full-information gradient law ``v = -rho J^{-1} y = -rho Ad_H y`` (Eq. (40), docs/paper000.md
     §1.5).
 

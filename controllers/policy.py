@@ -21,21 +21,23 @@ from __future__ import annotations
 import math
 import numbers
 from abc import ABC, abstractmethod
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Generic, TypeVar, overload
 
 import numpy as np
 
 from controllers.validate import integer, real, vector
 
 Observation = np.ndarray | dict[str, np.ndarray]
+#: The observation type of one law: an array, or a dict of arrays (a Dict observation space).
+ObsT = TypeVar("ObsT", np.ndarray, dict[str, np.ndarray])
 
 RESCALE_ABOVE = float(np.sqrt(np.finfo(float).max))
 """Largest observation entry a homogeneous law sees unscaled (about 1.3e154): squares of
 larger entries overflow."""
 
 
-class Policy(ABC):
-    """A classical control law acting as an SB3 policy.
+class Policy(ABC, Generic[ObsT]):
+    """A classical control law acting as an SB3 policy, for observations of type ``ObsT``.
 
     Args:
         action_scale: physical units per unit of normalised action, a scalar or one value
@@ -67,7 +69,7 @@ class Policy(ABC):
 
     # -- what a subclass provides ----------------------------------------------------------
     @abstractmethod
-    def command(self, observation: Observation, memory: Any) -> tuple[np.ndarray, Any]:
+    def command(self, observation: ObsT, memory: Any) -> tuple[np.ndarray, Any]:
         """Physical action for one observation, and the env's updated memory."""
 
     def initial_memory(self) -> Any:
@@ -77,7 +79,7 @@ class Policy(ABC):
     # -- the SB3 protocol --------------------------------------------------------------------
     def predict(
         self,
-        observation: Observation,
+        observation: ObsT,
         state: tuple[Any, ...] | None = None,
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
@@ -131,7 +133,7 @@ class Policy(ABC):
             return a / peak if peak > np.ldexp(1.0, -exponent) else np.ldexp(a, exponent)
         return a / peak if peak > 1.0 else a
 
-    def _act(self, observation: Observation, memory: Any) -> tuple[np.ndarray, Any]:
+    def _act(self, observation: ObsT, memory: Any) -> tuple[np.ndarray, Any]:
         """Normalised action (float64) and updated memory for one observation."""
         if self.homogeneous:
             scaled, exponent = _rescaled(observation)
@@ -188,9 +190,12 @@ def _action_scale(value: Any, size: int | None) -> np.ndarray:
     return scale
 
 
-def _rescaled(observation: np.ndarray) -> tuple[np.ndarray, int]:
+def _rescaled(observation: ObsT) -> tuple[ObsT, int]:
     """``(y / 2^k, k)``: the observation ``y`` itself (``k = 0``) up to :data:`RESCALE_ABOVE`,
-    beyond it divided (exactly) by the power of two ``2^k <= max |y_i| < 2^(k+1)``."""
+    beyond it divided (exactly) by the power of two ``2^k <= max |y_i| < 2^(k+1)``; a dict
+    as it is (homogeneity is a property of array laws)."""
+    if isinstance(observation, dict):
+        return observation, 0
     y = np.asarray(observation, dtype=float)
     peak = float(np.abs(y).max(initial=0.0))
     if peak <= RESCALE_ABOVE:
@@ -220,6 +225,10 @@ def _check(x: Any, shape: tuple[int, ...], name: str) -> int | None:
     return n
 
 
+@overload
+def _index(observation: np.ndarray, i: int) -> np.ndarray: ...
+@overload
+def _index(observation: dict[str, np.ndarray], i: int) -> dict[str, np.ndarray]: ...
 def _index(observation: Observation, i: int) -> Observation:
     if isinstance(observation, dict):
         return {k: np.asarray(v)[i] for k, v in observation.items()}

@@ -59,6 +59,11 @@ def section(doc: str, title: str) -> str:
     return ROLE.sub(_role, "\n".join(lines))
 
 
+def _anchor(env_id: str) -> str:
+    """The heading ``## `env_id``` 's anchor (the toc extension's slug)."""
+    return re.sub(r"[^\w-]", "", env_id.lower())
+
+
 def _space(space: gym.Space) -> str:
     if isinstance(space, gym.spaces.Dict):
         keys = "\n".join(f"    * `{k}`: `{_space_repr(v)}`" for k, v in space.spaces.items())
@@ -109,7 +114,12 @@ def environment(d: Declaration) -> Iterator[str]:
         yield _context_table(env) + "\n"
         for title in ("Arguments", "Version History"):
             yield f"### {title}\n"
-            yield section(cls.__doc__ or "", title) + "\n"
+            text = section(cls.__doc__ or "", title)
+            if not text and d.task_of:  # a goal variant documents them as its task's
+                task = DECLARATIONS[d.task_of]
+                yield f"As [`{task.id}`](#{_anchor(task.id)})'s:\n"
+                text = section(resolve(task.entry_point).__doc__ or "", title)
+            yield text + "\n"
     finally:
         env.close()
 
@@ -128,7 +138,7 @@ def page() -> str:
 
 if __name__ == "__main__":
     sys.stdout.write(page())
-else:
+elif __name__ == "<run_path>":  # mkdocs-gen-files runs the script with runpy.run_path
     import mkdocs_gen_files
 
     with mkdocs_gen_files.open(PAGE, "w") as out:

@@ -247,3 +247,14 @@ def test_a_dropped_frame_has_no_image_and_the_last_one_is_held():
             assert np.all(reading.image == step)
             last = step
     assert held > 0
+
+
+def test_a_channel_read_before_its_first_reset_is_an_error():
+    """The episode's noise and dropout streams come with the reset: none exist before it."""
+    channel = MeasurementChannel(
+        lambda rng: Measurement(rng.normal(size=3), np.True_), Realism(control_period=0.1)
+    )
+    with pytest.raises(RuntimeError, match="before its first reset"):
+        channel.read()
+    rng = np.random.default_rng(0)
+    assert channel.reset(np.zeros(3), rng, rng).seen_once

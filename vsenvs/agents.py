@@ -36,6 +36,7 @@ import gymnasium as gym
 try:
     import torch as th
     from sb3_contrib.tqc.policies import TQCPolicy
+    from stable_baselines3.common.base_class import BaseAlgorithm
     from stable_baselines3.common.policies import ActorCriticPolicy
     from stable_baselines3.common.preprocessing import get_flattened_obs_dim, is_image_space
     from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
@@ -99,8 +100,8 @@ class FailurePenalty(gym.Wrapper):
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         observation, reward, terminated, truncated, info = self.env.step(action)
         if terminated and not info["is_success"]:
-            reward -= self.penalty
-        return observation, reward, terminated, truncated, info
+            reward = float(reward) - self.penalty
+        return observation, float(reward), terminated, truncated, info
 
 
 class SuccessBonus(gym.Wrapper):
@@ -120,8 +121,8 @@ class SuccessBonus(gym.Wrapper):
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         observation, reward, terminated, truncated, info = self.env.step(action)
         if info["is_success"]:
-            reward += self.bonus
-        return observation, reward, terminated, truncated, info
+            reward = float(reward) + self.bonus
+        return observation, float(reward), terminated, truncated, info
 
 
 class ScaledObservation(BaseFeaturesExtractor):
@@ -135,10 +136,13 @@ class ScaledObservation(BaseFeaturesExtractor):
     def __init__(self, observation_space: gym.Space, scale: float = 10.0) -> None:
         super().__init__(observation_space, get_flattened_obs_dim(observation_space))
         self.scale = float(scale)
+        # A Dict's keys, in the order its flattened dimension counts them.
+        spaces = observation_space.spaces if isinstance(observation_space, gym.spaces.Dict) else {}
+        self._keys = tuple(spaces)
 
     def forward(self, observations: th.Tensor | dict[str, th.Tensor]) -> th.Tensor:
         if isinstance(observations, dict):
-            parts = [th.flatten(observations[key], 1) for key in self._observation_space.spaces]
+            parts = [th.flatten(observations[key], 1) for key in self._keys]
             return self.scale * th.cat(parts, dim=1)
         return self.scale * th.flatten(observations, 1)
 
@@ -267,7 +271,7 @@ def shipped_zips(models: Path, env_id: str) -> dict[str, Path]:
     return out
 
 
-def algorithm_class(algo: str) -> type:
+def algorithm_class(algo: str) -> type[BaseAlgorithm]:
     """The SB3 or sb3-contrib algorithm named ``algo`` (one of :data:`vsenvs.sb3zip.ALGORITHMS`)."""
     import sb3_contrib
     import stable_baselines3

@@ -26,6 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from controllers import validate
 
@@ -156,7 +157,7 @@ class CameraModel:
         pixels[:, 1] = self.fy * points[:, 1] / safe_z + self.cy
         return pixels, z.copy(), in_front
 
-    def back_project(self, pixels: np.ndarray, depth: np.ndarray) -> np.ndarray:
+    def back_project(self, pixels: np.ndarray, depth: ArrayLike) -> np.ndarray:
         """Points ``(N, 3)`` in the OpenCV camera frame, ``p = K^{-1} (u z, v z, z)`` (002 Eq. (2)).
 
         ``pixels`` is ``(N, 2)``; ``depth`` ``(N,)`` is metric depth along the optical axis (m).
@@ -170,7 +171,7 @@ class CameraModel:
         return np.column_stack((x, y, depth))
 
     def sphere_centres(
-        self, pixels: np.ndarray, front_depth: np.ndarray, radius: float
+        self, pixels: np.ndarray, front_depth: ArrayLike, radius: float
     ) -> np.ndarray:
         """Centres ``(N, 3)`` (m) of spheres of ``radius`` (m) seen at ``pixels`` ``(N, 2)``.
 

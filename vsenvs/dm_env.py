@@ -20,7 +20,7 @@ scene (``camera_id=-1``, dm_control's default, is the scene camera of ``render()
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import dm_env
 import gymnasium as gym
@@ -30,6 +30,9 @@ from dm_env import specs
 import vsenvs
 from controllers import validate
 from vsenvs.envs.base import SCENE_CAMERA
+
+if TYPE_CHECKING:
+    from vsenvs.envs.base import ServoEnv
 
 __all__ = ["DmEnvAdapter", "Physics", "Task", "load", "space_spec"]
 
@@ -71,9 +74,10 @@ class Physics:
         ``camera_id``: a camera's index or name in the MuJoCo model; -1 (dm_control's default,
         its free camera) is the environment's scene camera, the view of ``render()``.
         """
-        sim = self._env.unwrapped.sim
-        name = camera_id
-        if not isinstance(camera_id, str):
+        sim = cast("ServoEnv", self._env.unwrapped).sim
+        if isinstance(camera_id, str):
+            name = camera_id
+        else:
             index = validate.integer("camera_id", camera_id, -1, sim.model.ncam - 1)
             name = SCENE_CAMERA if index == -1 else sim.model.camera(index).name
         if not name:

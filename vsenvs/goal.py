@@ -22,13 +22,13 @@ measured state, and an image is no goal HER can relabel by a distance.
 from __future__ import annotations
 
 from abc import abstractmethod
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
 
 from controllers.geometry import exp_so3, log_so3
-from vsenvs.envs.base import project
+from vsenvs.envs.base import ServoEnv, project
 from vsenvs.envs.ibvs3d import IBVS3DEnv
 from vsenvs.envs.pbvs_arm import PBVSArmEnv
 from vsenvs.sensors.channel import Reading
@@ -36,7 +36,7 @@ from vsenvs.sensors.channel import Reading
 __all__ = ["GoalConditioned", "IBVS3DGoalEnv", "PBVSArmGoalEnv", "batched_pbvs_error"]
 
 
-class GoalConditioned:
+class GoalConditioned(ServoEnv):
     """Mixin over a :class:`~vsenvs.envs.base.ServoEnv` task: goal observation and reward.
 
     A subclass (``class X(GoalConditioned, Task)``) implements :meth:`goal_spaces`,
@@ -47,6 +47,8 @@ class GoalConditioned:
     """
 
     context_observable = False
+    #: The task's (both goal tasks end on success unless told not to).
+    terminate_on_success: bool
 
     def __init__(self, **kwargs: Any) -> None:
         if kwargs.get("obs_type", "state") != "state":
@@ -54,7 +56,8 @@ class GoalConditioned:
                 f"obs_type={kwargs['obs_type']!r}: a goal variant observes the state only "
                 "(its goals are the measured state); use the task's ID for pixels"
             )
-        super().__init__(**kwargs)
+        # The task's __init__, next in the MRO, takes the kwargs (not ServoEnv's positionals).
+        super().__init__(**kwargs)  # type: ignore[call-arg]
         #: The task's own observation space (its observations are projected onto it first).
         self.task_observation_space = self.observation_space
         observation, goal = self.goal_spaces()
@@ -115,15 +118,18 @@ class GoalConditioned:
         return np.zeros(achieved.shape[:-1], dtype=bool)
 
     # -- ServoEnv hooks ------------------------------------------------------------------------
-    def _observe(self, reading: Reading) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        task_observation, info = super()._observe(reading)
+    def _observe(self, reading: Reading) -> tuple[Any, dict[str, Any]]:
+        # The task's _observe, next in the MRO, is the one called (ServoEnv's is abstract).
+        task_observation, info = super()._observe(reading)  # type: ignore[safe-super]
         task_observation = project(self.task_observation_space, task_observation)
         observation = self.goal_observation(task_observation, reading)
         self._goals = (observation["achieved_goal"], observation["desired_goal"])
         return observation, info
 
     def _reward_and_termination(self, info: dict[str, Any]) -> tuple[float, bool]:
-        _, terminated = super()._reward_and_termination(info)
+        _, terminated = super()._reward_and_termination(info)  # type: ignore[safe-super]
+        if self._goals is None:
+            raise RuntimeError(f"{type(self).__name__}: a reward before the first observation")
         return float(self.compute_reward(*self._goals, info)), terminated
 
 
@@ -157,8 +163,9 @@ class IBVS3DGoalEnv(GoalConditioned, IBVS3DEnv):
     """
 
     def goal_spaces(self) -> tuple[gym.spaces.Box, gym.spaces.Box]:
-        features = self.observation_space["features"]
-        limits = self.observation_space["velocity_limits"]
+        task = cast(gym.spaces.Dict, self.observation_space)  # IBVS3DEnv's, a Dict of Boxes
+        features = cast(gym.spaces.Box, task["features"])
+        limits = cast(gym.spaces.Box, task["velocity_limits"])
         observation = gym.spaces.Box(
             np.concatenate([features.low, limits.low]),
             np.concatenate([features.high, limits.high]),
@@ -219,12 +226,13 @@ class PBVSArmGoalEnv(GoalConditioned, PBVSArmEnv):
     """
 
     def goal_spaces(self) -> tuple[gym.spaces.Box, gym.spaces.Box]:
-        return self.observation_space, self.observation_space
+        task = cast(gym.spaces.Box, self.observation_space)  # PBVSArmEnv's Box
+        return task, task
 
     def goal_observation(self, task_observation: np.ndarray, reading: Reading) -> dict[str, Any]:
         del task_observation
         T_c_o = reading.value if reading.seen_once else self.goal_pose
-        high = self.observation_space["observation"].high
+        high = cast(gym.spaces.Box, self.task_observation_space).high
         achieved = np.clip(_pose_vector(T_c_o), -high, high).astype(np.float32)
         return {
             "observation": achieved,

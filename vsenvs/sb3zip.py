@@ -290,7 +290,7 @@ def _global(entry: dict[str, Any], name: str, key: str) -> tuple[str, str]:
         blob = base64.b64decode(entry[":serialized:"], validate=True)
         for opcode, arg, _ in pickletools.genops(blob):
             if opcode.name == "GLOBAL":
-                module, qualname = arg.split(" ")
+                module, qualname = str(arg).split(" ")
             elif opcode.name == "STACK_GLOBAL":
                 module, qualname = strings[-2:]
             elif isinstance(arg, str):

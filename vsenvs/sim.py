@@ -41,6 +41,7 @@ from typing import Any
 
 import mujoco
 import numpy as np
+from numpy.typing import ArrayLike
 
 from controllers.geometry import pose
 from vsenvs.camera import CameraModel, mj_to_cv
@@ -148,7 +149,7 @@ def add_point_markers(
 def add_table(
     spec: mujoco.MjSpec,
     name: str,
-    top_center: np.ndarray,
+    top_center: ArrayLike,
     half_size: tuple[float, float, float],
     rgba: tuple[float, float, float, float] = (0.55, 0.45, 0.35, 1.0),
 ) -> None:
@@ -165,8 +166,8 @@ def add_table(
 
 def add_light(
     spec: mujoco.MjSpec,
-    position: np.ndarray,
-    direction: np.ndarray,
+    position: ArrayLike,
+    direction: ArrayLike,
     directional: bool = True,
     diffuse: tuple[float, float, float] | None = None,
 ) -> None:
@@ -176,7 +177,10 @@ def add_light(
         mujoco.mjtLightType.mjLIGHT_DIRECTIONAL if directional else mujoco.mjtLightType.mjLIGHT_SPOT
     )
     light = spec.worldbody.add_light(
-        pos=list(position), dir=list(direction), type=kind, castshadow=False
+        pos=np.asarray(position, float).tolist(),
+        dir=np.asarray(direction, float).tolist(),
+        type=kind,
+        castshadow=False,
     )
     if diffuse is not None:
         light.diffuse = list(diffuse)
@@ -219,8 +223,8 @@ def add_camera_body(
 def add_scene_camera(
     spec: mujoco.MjSpec,
     name: str,
-    position: np.ndarray,
-    target: np.ndarray,
+    position: ArrayLike,
+    target: ArrayLike,
     fovy_deg: float = 45.0,
 ) -> None:
     """A fixed world camera at ``position`` (m) looking at ``target`` (m), world z up in view."""

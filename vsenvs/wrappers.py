@@ -20,12 +20,15 @@ class ActionLatency(gym.Wrapper):
     def __init__(self, env: gym.Env, steps: int = 1) -> None:
         if steps < 1:
             raise ValueError(f"latency must be at least one step, got {steps}")
+        if not isinstance(env.action_space, gym.spaces.Box):
+            raise TypeError(f"ActionLatency needs a Box action space, got {env.action_space}")
         super().__init__(env)
+        self._box: gym.spaces.Box = env.action_space
         self.steps = steps
         self._queue: deque[np.ndarray] = deque()
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
-        zero = np.zeros(self.action_space.shape, dtype=self.action_space.dtype)
+        zero = np.zeros(self._box.shape, dtype=self._box.dtype)
         self._queue = deque([zero] * self.steps)
         return self.env.reset(**kwargs)
 
@@ -35,4 +38,5 @@ class ActionLatency(gym.Wrapper):
             # Checked now, not when the delayed action reaches the env.
             raise ValueError(f"action must be finite with shape {self.action_space.shape}")
         self._queue.append(action)
-        return self.env.step(self._queue.popleft())
+        observation, reward, terminated, truncated, info = self.env.step(self._queue.popleft())
+        return observation, float(reward), terminated, truncated, info

@@ -143,10 +143,11 @@ class Disturbance(Protocol):
     """A part that moves the target during an episode (its draws from the ``disturbance``
     stream); each call returns its diagnostics for ``info``."""
 
-    def start(self, env: ServoEnv, rng: np.random.Generator) -> dict[str, Any]:
-        """After the task placed plant and target at a reset."""
+    def start(self, env: Any, rng: np.random.Generator) -> dict[str, Any]:
+        """After the task (``env``, the task the part is written for) placed plant and target
+        at a reset."""
 
-    def advance(self, env: ServoEnv, rng: np.random.Generator) -> dict[str, Any]:
+    def advance(self, env: Any, rng: np.random.Generator) -> dict[str, Any]:
         """After the plant moved, before the sensor measures."""
 
 
@@ -158,6 +159,8 @@ def project(space: gym.Space, value: Any) -> Any:
     """
     if isinstance(space, gym.spaces.Dict):
         return {key: project(space[key], part) for key, part in value.items()}
+    if not isinstance(space, gym.spaces.Box):
+        raise TypeError(f"project needs a Box or a Dict of Boxes, got {space}")
     # np.minimum(np.maximum(...)) is np.clip without its Python-level dispatch (same values).
     return np.minimum(np.maximum(value, space.low), space.high).astype(space.dtype, copy=False)
 
@@ -295,6 +298,14 @@ class ServoEnv(gym.Env):
 
     #: The episode's named random streams (:mod:`vsenvs.streams`), spawned at each reset.
     streams: Streams | None = None
+
+    @property
+    def _spawned(self) -> Streams:
+        """:attr:`streams` for the hooks a reset calls after spawning them."""
+        if self.streams is None:
+            raise RuntimeError(f"{type(self).__name__}: no random streams before reset()")
+        return self.streams
+
     #: What moves the target (None: nothing does); a task variant sets it after ``__init__``.
     disturbance: Disturbance | None = None
     #: Whether the last observation met the task's tolerance (``info["is_success"]``).
@@ -306,7 +317,7 @@ class ServoEnv(gym.Env):
     context_visible: bool = False
     obs_type: str = "state"
     pixel_size: tuple[int, int] = PIXEL_SIZE
-    _observation_space: gym.Space | None = None
+    _observation_space: gym.Space  # set by the task's __init__
 
     @property
     def observation_space(self) -> gym.Space:
@@ -400,7 +411,7 @@ class ServoEnv(gym.Env):
             if drawn is None:
                 drawn = self.context_space.sample(spec, self.streams.context)
             self._apply_context(dict(drawn))
-        info = {"action_clipped": False}
+        info: dict[str, Any] = {"action_clipped": False}
         merge_info(info, self._start_episode(options), "task's start")
         if self.disturbance is not None:
             merge_info(info, self.disturbance.start(self, self.streams.disturbance), "disturbance")
@@ -422,7 +433,7 @@ class ServoEnv(gym.Env):
         if self.streams is None:
             raise RuntimeError(f"{type(self).__name__}.step() before the first reset()")
         normalised, clipped = self.validate_action(action)
-        info = {"action_clipped": clipped, "context": dict(self.context)}
+        info = {"action_clipped": clipped, "context": dict(self.context or {})}
         merge_info(
             info, self.plant.act(normalised * self.action_scale, self.control_period), "plant"
         )

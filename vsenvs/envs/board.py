@@ -87,7 +87,9 @@ KWARG_BOUNDS: dict[str, Any] = {
 }
 
 
-def hand_eye_transform(x: float, y: float, z: float, alpha: float, beta: float, gamma: float):
+def hand_eye_transform(
+    x: float, y: float, z: float, alpha: float, beta: float, gamma: float
+) -> np.ndarray:
     """``H = T^f_c`` from a pose vector: ``R = R_x(gamma) R_y(beta) R_z(alpha)``
     (000 Eq. (18), resolved in docs/paper000.md §1.2).
 
@@ -151,7 +153,7 @@ class BoardArmEnv(ServoEnv):
         sim = _build_scene(self.board, fovy)
         self.camera = sim.camera_model(CAMERA, int(size[0]), int(size[1]))
         self.arm = SerialArm(sim, _JOINTS)
-        sensor = BoardCamera(
+        board_camera = BoardCamera(
             sim,
             CAMERA,
             self.camera,
@@ -161,8 +163,8 @@ class BoardArmEnv(ServoEnv):
             noise_px=noise_px,
             board_pose=self.true_object_pose,
         )
-        self.sensor, self.noise_px = sensor.mode, sensor.noise_px
-        self.board_camera = sensor
+        self.sensor, self.noise_px = board_camera.mode, board_camera.noise_px
+        self.board_camera = board_camera
         super().__init__(
             sim,
             SiteServo(self.arm, servo_site),
@@ -221,7 +223,7 @@ class BoardArmEnv(ServoEnv):
             )
 
         def candidate() -> np.ndarray | None:  # the joints of a visible, reachable start
-            E0 = random_displacement(self.streams.start, *self.start_displacement)
+            E0 = random_displacement(self._spawned.start, *self.start_displacement)
             T_c_o = inverse(E0) @ self.T_cstar_o  # E = T^{c*}_c = T^{c*}_o (T^c_o)^{-1}
             if not self.fully_visible(T_c_o):
                 return None
@@ -235,6 +237,7 @@ class BoardArmEnv(ServoEnv):
             f"{self.start_displacement} or board_square {self.board.square}, widen fovy_deg "
             "or move the hand_eye",
         )
+        assert q0 is not None  # draw_until returns an accepted draw
         self.arm.set_configuration(q0)
         return SiteServo.at_rest()
 
@@ -254,6 +257,8 @@ class BoardArmEnv(ServoEnv):
         return pose(np.diag([1.0, -1.0, -1.0]), _BOARD_CENTER) @ pose(np.eye(3), -self.board.center)
 
     def _draw_hand_eye(self) -> np.ndarray:
+        if isinstance(self._hand_eye_spec, str):  # a task that draws it overrides this
+            raise NotImplementedError(f"{type(self).__name__} draws no hand_eye")
         return self._hand_eye_spec
 
     # -- the rig's context features (docs/contexts.md) ---------------------------------------

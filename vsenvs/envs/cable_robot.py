@@ -6,6 +6,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from numpy.typing import ArrayLike
 
 from controllers import validate
 from vsenvs.camera import INTRINSICS_ERROR
@@ -226,18 +227,20 @@ class CableRobotEnv(ServoEnv):
 
     KWARG_BOUNDS = KWARG_BOUNDS
 
+    plant: CableRobot  # the template's plant, as this task builds it
+
     def __init__(
         self,
         sensor: str = "position",
         motors: np.ndarray | str = PAPER_MOTORS,
-        pulley_radii: np.ndarray | str = (0.01, 0.01, 0.01),
+        pulley_radii: ArrayLike | str = (0.01, 0.01, 0.01),
         p_start: np.ndarray | str = P0,
         p_ref: np.ndarray | str = PT,
         control_period: float = 0.1,
         action_scale: float = 10.0,
         position_noise: float = 0.001,
         ball_damping: float = 1.0,
-        camera_pose: tuple[np.ndarray, np.ndarray] = SENSOR_POSE,
+        camera_pose: tuple[ArrayLike, ArrayLike] = SENSOR_POSE,
         success_tolerance: float = 0.01,
         region_margin: float = 0.03,
         slack_tolerance: float = 5e-4,
@@ -341,7 +344,7 @@ class CableRobotEnv(ServoEnv):
     # -- the task ------------------------------------------------------------------------------
     def _start_episode(self, options: dict[str, Any] | None) -> dict[str, Any]:
         del options
-        rng = self.streams.context
+        rng = self._spawned.context
         motors = random_motors(rng) if isinstance(self._motors, str) else self._motors
         self.plant.set_motors(motors)
         if self._context_radii is not None:  # a context wins over the pulley_radii kwarg
@@ -392,7 +395,7 @@ class CableRobotEnv(ServoEnv):
     def _point(self, choice: np.ndarray | str, name: str) -> np.ndarray:
         """A given point checked against the valid region, or one drawn inside it."""
         if isinstance(choice, str):
-            return random_point(self.streams.start, self.plant.motors, self.region_margin)
+            return random_point(self._spawned.start, self.plant.motors, self.region_margin)
         return _inside_region(choice, name, self.plant.motors)
 
 

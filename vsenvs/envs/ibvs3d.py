@@ -15,6 +15,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from numpy.typing import ArrayLike
 
 from controllers import validate
 from controllers.geometry import exp_so3, inverse, norm, pose, principal_axes
@@ -25,6 +26,8 @@ from vsenvs.envs.base import KWARG_BOUNDS as TEMPLATE_BOUNDS
 from vsenvs.robots.camera_devices import (
     CAMERA,
     VELOCITY_LIMIT_RULES,
+    ArmCameraDevice,
+    IdealCameraDevice,
     camera_device,
     device_spec,
 )
@@ -223,6 +226,8 @@ class IBVS3DEnv(ServoEnv):
 
     KWARG_BOUNDS = KWARG_BOUNDS
 
+    plant: IdealCameraDevice | ArmCameraDevice  # the template's plant, as this task builds it
+
     def __init__(
         self,
         robot: str = "iiwa7",
@@ -230,7 +235,7 @@ class IBVS3DEnv(ServoEnv):
         target_features: str | np.ndarray = "box",
         initial_rotation_deg: float | None = None,
         initial_axis: str | np.ndarray = "random",
-        initial_translation: np.ndarray | None = None,
+        initial_translation: ArrayLike | None = None,
         check_visibility: bool = True,
         control_period: float = 0.05,
         depth_noise: float = 0.01,
@@ -445,7 +450,7 @@ class IBVS3DEnv(ServoEnv):
         )
 
     def _draw_start(self) -> tuple[np.ndarray, np.ndarray]:
-        rng = self.streams.start
+        rng = self._spawned.start
         theta = self.initial_rotation_deg
         theta = rng.uniform(5.0, 30.0) if theta is None else theta
         axis = self.initial_axis

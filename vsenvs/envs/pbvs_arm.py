@@ -339,9 +339,9 @@ class PBVSArmEnv(BoardArmEnv):
         if not isinstance(self._hand_eye_spec, str):
             return self._hand_eye_spec
         (a_lo, a_hi), (t_lo, t_hi) = self.hand_eye_bounds
-        xyz = self.streams.context.uniform(t_lo, t_hi, 3)
-        alpha, beta, gamma = self.streams.context.uniform(a_lo, a_hi, 3)
-        return hand_eye_transform(*xyz, alpha, beta, gamma)
+        x, y, z = self._spawned.context.uniform(t_lo, t_hi, 3)
+        alpha, beta, gamma = self._spawned.context.uniform(a_lo, a_hi, 3)
+        return hand_eye_transform(x, y, z, alpha, beta, gamma)
 
     def _measure(self, rng: np.random.Generator) -> Measurement:
         return self.board_camera(rng)  # the raw measurement: the PnP pose T^c_o

@@ -407,7 +407,8 @@ class CableRobot:
         ``info["slack"]``, not an exit.)
         """
         triangle, l = self._triangle, self.unwound_lengths
-        exit_ = triangle.region_exit(*self.ball_position.tolist(), 0.0)
+        x, y, z = self.ball_position.tolist()
+        exit_ = triangle.region_exit(x, y, z, 0.0)
         if exit_ is not None:
             return exit_._replace(reason=f"ball {exit_.reason}")
         trilateration = None
@@ -559,10 +560,11 @@ class _Triangle:
 
     def edge_distances(self, x: float, y: float) -> tuple[float, float, float]:
         """Signed distances (m) of ``(x, y)`` from the lines BC, CA, AB (:func:`edge_distances`)."""
-        return tuple(
+        bc, ca, ab = (
             side * (ex * (y - ay) - ey * (x - ax)) / norm
             for ax, ay, ex, ey, side, norm in self.edges
         )
+        return bc, ca, ab
 
     def region_exit(self, x: float, y: float, z: float, margin: float) -> RegionExit | None:
         """:func:`region_exit` of the point ``(x, y, z)`` (m)."""

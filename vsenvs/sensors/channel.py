@@ -54,7 +54,7 @@ class Measurement:
     """
 
     value: np.ndarray
-    seen: np.ndarray
+    seen: np.ndarray | np.bool_
     image: np.ndarray | None = None
 
     @classmethod
@@ -158,6 +158,8 @@ class MeasurementChannel:
         return self._hold(self._queue.popleft())
 
     def _deliver(self) -> Measurement:
+        if self._noise is None or self._dropout is None:
+            raise RuntimeError("the measurement channel is read before its first reset")
         frame = self.measure(self._noise)
         if self.realism.dropout > 0 and self._dropout.random() < self.realism.dropout:
             return Measurement(frame.value, np.zeros_like(frame.seen, dtype=bool))  # no image

@@ -190,7 +190,7 @@ def keypoint_corners(
     pixels, _, in_front = camera.project(transform_points(T_c_o, _corner_grid(board)))
     if not (in_front.all() and camera.in_image(pixels).all()):
         return None
-    if noise_px > 0:
+    if noise_px > 0 and rng is not None:  # (rng is not None: checked above)
         pixels = pixels + rng.normal(0.0, noise_px, size=pixels.shape)
     if rounded:
         pixels = np.rint(pixels)

@@ -125,6 +125,8 @@ class BoardCamera(CameraSensor):
     def detect(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray] | None:
         """``(corner pixels (N, 2), estimated T^c_o (4x4))``, or None when not detected."""
         pixels = self.corners(rng)
+        if pixels is None:
+            return None
         T_c_o = estimate_pose(pixels, self.perceived, self.board)
         return None if T_c_o is None else (pixels, T_c_o)
 
