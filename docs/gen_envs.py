@@ -15,6 +15,7 @@ import sys
 from collections.abc import Iterator
 
 import gymnasium as gym
+import numpy as np
 
 import vsenvs  # noqa: F401  (registers the IDs)
 from vsenvs.catalog import DECLARATIONS, Declaration, resolve
@@ -71,9 +72,20 @@ def _space(space: gym.Space) -> str:
     return f"`{_space_repr(space)}`"
 
 
+def _bound(values: np.ndarray) -> str:
+    """A Box bound: its value if uniform, its components if a few, else their range."""
+    low, high = values.min(), values.max()
+    if low == high:
+        return f"{low:g}"
+    if values.size <= 8:
+        return "[" + ", ".join(f"{v:.4g}" for v in values.ravel()) + "]"
+    return f"[{low:g} .. {high:g}]"
+
+
 def _space_repr(space: gym.Space) -> str:
     if isinstance(space, gym.spaces.Box):
-        return f"Box({space.low.min():g}, {space.high.max():g}, {space.shape}, {space.dtype})"
+        bounds = f"{_bound(space.low)}, {_bound(space.high)}"
+        return f"Box({bounds}, {space.shape}, {space.dtype})"
     return repr(space)
 
 
