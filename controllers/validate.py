@@ -94,7 +94,7 @@ def real(
     return x
 
 
-def integer(name: str, value: Any, low: int | None = None, high: int | None = None) -> int:
+def integer(name: str, value: Any, low: float | None = None, high: float | None = None) -> int:
     """An integer in ``[low, high]`` (a float such as ``2.5`` or a bool is refused)."""
     if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral):
         raise TypeError(f"{name} must be an integer{_range(low, high)}, got {value!r}")

@@ -63,7 +63,8 @@ MOTOR_COORDINATE, MOTOR_HEIGHT = validate.Interval(-10.0, 10.0), validate.Interv
 #: in [5 ms, 0.5 s]; a penalty at most 100 m of error (the reward's unit); at most 10^6 motor
 #: steps per revolution (microstepped steppers have about 5e4).
 HEIGHT = validate.Interval(BALL_CLEARANCE, PAPER_MOTORS[0, 2] - BALL_CLEARANCE)
-KWARG_BOUNDS = {
+# Any: an Interval per kwarg, or a tuple of them per entry (p_start, p_ref).
+KWARG_BOUNDS: dict[str, Any] = {
     **TEMPLATE_BOUNDS,
     "pulley_radii": validate.Interval(0.001, 0.1),
     "p_start": (None, None, HEIGHT),

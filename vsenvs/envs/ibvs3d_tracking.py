@@ -8,14 +8,15 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
+from numpy.typing import ArrayLike
 
 from vsenvs.envs.ibvs3d import KWARG_BOUNDS, IBVS3DEnv
 from vsenvs.envs.target_motion import MOTION_AMPLITUDE, MOTION_SPEED, ScriptedObjectMotion
 
 __all__ = ["IBVS3DTrackingEnv"]
 
-TRACKING_BOUNDS = {
+# Any: an Interval per kwarg, or a tuple of them per entry (motion_amplitude).
+TRACKING_BOUNDS: dict[str, Any] = {
     **KWARG_BOUNDS,
     "motion_amplitude": MOTION_AMPLITUDE,
     "motion_speed": MOTION_SPEED,
@@ -61,7 +62,7 @@ class IBVS3DTrackingEnv(IBVS3DEnv):
         motion_amplitude: tuple[float, float] = (0.1, 0.35),
         motion_speed: float = 1.0,
         initial_rotation_deg: float | None = 3.0,
-        initial_translation: np.ndarray | None = (0.0, 0.0, 0.01),
+        initial_translation: ArrayLike | None = (0.0, 0.0, 0.01),
         **kwargs: Any,
     ) -> None:
         kwargs.setdefault("terminate_on_success", False)

@@ -107,6 +107,7 @@ class PBVSArmTrackingEnv(PBVSArmEnv):
     """
 
     KWARG_BOUNDS = TRACKING_BOUNDS
+    disturbance: BoardMotion  # the template's disturbance, as this task sets it
 
     def __init__(
         self,
