@@ -27,7 +27,7 @@ import zipfile
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeGuard
 
 import gymnasium as gym
 import numpy as np
@@ -142,7 +142,7 @@ def space_of(space: gym.Space) -> Space:
     return Space(type(space).__name__, shape, dtype)
 
 
-def _channels_last_image(space: gym.Space) -> bool:
+def _channels_last_image(space: gym.Space) -> TypeGuard[gym.spaces.Box]:
     """An image Box SB3 transposes: uint8 ``(H, W, C)`` in [0, 255] whose smallest axis is not
     the first (SB3's ``is_image_space`` and ``is_image_space_channels_first``)."""
     return (

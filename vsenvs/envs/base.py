@@ -489,6 +489,8 @@ class ServoEnv(gym.Env):
         """``sensor`` whose measurements carry the sensor camera's image at ``pixel_size``,
         rendered at the same instant (the channel then delays and holds both alike)."""
         camera, (width, height) = self.camera_sensor, self.pixel_size
+        if camera is None:
+            raise ValueError(f"obs_type={self.obs_type!r}: {type(self).__name__} has no camera")
 
         def measure(rng: np.random.Generator) -> Measurement:
             measurement = sensor(rng)
