@@ -233,3 +233,11 @@ def test_a_cnn_ppo_agent_saves_loads_safely_and_runs_in_compare(tmp_path, capsys
     assert "| PBVSArm-v1 | cnn | nominal |" in table
     assert "| PBVSArm-v1 | cnn | latency 1 step |" in table
     capsys.readouterr()
+
+
+def test_pixels_of_a_task_without_a_camera_sensor_are_refused_naming_obs_type():
+    from vsenvs.envs.cable_robot import CableRobotEnv
+
+    blind = type("Blind", (CableRobotEnv,), {"camera_sensor": property(lambda self: None)})
+    with pytest.raises(ValueError, match="obs_type='pixels': Blind has no camera"):
+        blind(obs_type="pixels")
