@@ -27,7 +27,7 @@ import zipfile
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeGuard
 
 import gymnasium as gym
 import numpy as np
@@ -142,7 +142,7 @@ def space_of(space: gym.Space) -> Space:
     return Space(type(space).__name__, shape, dtype)
 
 
-def _channels_last_image(space: gym.Space) -> bool:
+def _channels_last_image(space: gym.Space) -> TypeGuard[gym.spaces.Box]:
     """An image Box SB3 transposes: uint8 ``(H, W, C)`` in [0, 255] whose smallest axis is not
     the first (SB3's ``is_image_space`` and ``is_image_space_channels_first``)."""
     return (
@@ -290,7 +290,7 @@ def _global(entry: dict[str, Any], name: str, key: str) -> tuple[str, str]:
         blob = base64.b64decode(entry[":serialized:"], validate=True)
         for opcode, arg, _ in pickletools.genops(blob):
             if opcode.name == "GLOBAL":
-                module, qualname = arg.split(" ")
+                module, qualname = str(arg).split(" ")
             elif opcode.name == "STACK_GLOBAL":
                 module, qualname = strings[-2:]
             elif isinstance(arg, str):
