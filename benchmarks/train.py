@@ -257,7 +257,9 @@ def train_run(run: argparse.Namespace) -> tuple[dict[str, Any], bytes]:
         command = zoo_command(run, run.steps, log_folder)
         start = time.perf_counter()
         environ = {**os.environ, "PYTHONPATH": search_path()}
-        subprocess.run(command, check=True, cwd=Path(__file__).parents[1], env=environ)
+        # rl_zoo3 prints its progress on stdout: onto this process's fd 2 (standard error),
+        # so stdout carries only the result, here and from a Ray worker.
+        subprocess.run(command, check=True, cwd=Path(__file__).parents[1], env=environ, stdout=2)
         wall_time = time.perf_counter() - start
         runs = sorted((log_folder / run.algo).glob(f"{agents.zoo_name(run.env)}_*"))
         folder = max(runs, key=lambda p: int(p.name.rsplit("_", 1)[1]))
