@@ -122,6 +122,13 @@ def test_final_files_are_replaced_atomically(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["compare.md"]
 
 
+def _interruptible() -> None:
+    """In the child: SIGINT at its default, as a terminal gives it. A shell starts background
+    jobs with SIGINT ignored, and Python keeps an inherited SIG_IGN, so a suite run as
+    ``bash .ci/run &`` would otherwise send Ctrl-C to a run that cannot hear it."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.slow
 def test_ctrl_c_stops_a_run_and_writes_what_finished(tmp_path):
     command = [sys.executable, "-m", "benchmarks", "compare", "--env", "vsenvs/PBVSArm-v1"]
@@ -132,6 +139,7 @@ def test_ctrl_c_stops_a_run_and_writes_what_finished(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
+        preexec_fn=_interruptible,
     )
     deadline = time.monotonic() + 60
     while not (tmp_path / LOG).exists() and time.monotonic() < deadline:
@@ -272,6 +280,7 @@ def _start(tmp_path: Path, *flags: str) -> subprocess.Popen:
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
+        preexec_fn=_interruptible,
     )
 
 

@@ -59,9 +59,14 @@ print(build_meta.build_wheel(out))
 def dist(tmp_path_factory) -> tuple[Path, str]:
     """The folder of the built sdist and wheel, and the build's output (its warnings)."""
     tmp = tmp_path_factory.mktemp("dist")
-    ignore = shutil.ignore_patterns(
-        ".venv", ".git", "build", "results", "logs", "*.egg-info", "__pycache__", ".*_cache"
+    scratch = shutil.ignore_patterns(
+        ".venv", ".git", "build", "logs", "*.egg-info", "__pycache__", ".*_cache"
     )
+
+    def ignore(folder: str, names: list[str]) -> set[str]:
+        """The scratch folders, and the top-level results/ (not docs/results/, the record)."""
+        return set(scratch(folder, names)) | ({"results"} if Path(folder) == ROOT else set())
+
     shutil.copytree(ROOT, tmp / "src", ignore=ignore)
     done = subprocess.run(
         [sys.executable, "-c", _BUILD, str(tmp / "dist")],
