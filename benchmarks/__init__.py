@@ -6,7 +6,14 @@ import argparse
 import re
 from collections.abc import Callable
 
-__all__ = ["command_parser", "integer_at_least", "plain_text", "positive_number", "seed_set"]
+__all__ = [
+    "command_parser",
+    "integer_at_least",
+    "plain_text",
+    "positive_number",
+    "seed_set",
+    "without",
+]
 
 
 def plain_text(doc: str) -> str:
@@ -65,3 +72,16 @@ def seed_set(text: str) -> tuple[int, ...]:
             f"expected FIRST-LAST or S1,S2,... (distinct, >= 0): {text!r}"
         )
     return seeds
+
+
+def without(argv: list[str], valued: tuple[str, ...], flags: tuple[str, ...] = ()) -> list[str]:
+    """``argv`` without the options ``valued`` (with their value, as ``--out DIR`` or
+    ``--out=DIR``) and ``flags``: what a record keeps of its command, so that where a run wrote
+    or ran is not part of it."""
+    out, args = [], iter(argv)
+    for arg in args:
+        if arg in valued:
+            next(args, None)
+        elif arg not in flags and not arg.startswith(tuple(f"{v}=" for v in valued)):
+            out.append(arg)
+    return out

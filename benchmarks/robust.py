@@ -49,7 +49,7 @@ import gymnasium as gym
 from tqdm import tqdm
 
 import vsenvs  # noqa: F401  (registers the IDs)
-from benchmarks import command_parser, integer_at_least
+from benchmarks import command_parser, integer_at_least, without
 from benchmarks._files import write_text
 from benchmarks._provenance import provenance
 from benchmarks.worst_case import FAIL_PENALTY, Episode, Search, env_kwargs, search
@@ -127,7 +127,7 @@ def record(
 ) -> dict[str, Any]:
     """The JSON record: command, provenance, and per search every episode played."""
     return {
-        "command": " ".join(["python -m benchmarks robust", *argv]),
+        "command": " ".join(["python -m benchmarks robust", *without(argv, ("--out",))]),
         "seed": args.seed,
         "budget": args.budget,
         "fail_penalty": FAIL_PENALTY,

@@ -55,7 +55,7 @@ import yaml
 from tqdm import tqdm
 
 import vsenvs
-from benchmarks import integer_at_least, seed_set
+from benchmarks import integer_at_least, seed_set, without
 from benchmarks._ray import ray_map, search_path
 from benchmarks.agents import MODELS, ship
 from vsenvs import agents
@@ -381,14 +381,5 @@ def _reproducible(argv: list[str]) -> list[str]:
     """``argv`` without ``--log-folder DIR``, ``--out DIR``, ``--ship``, ``--force``, ``--ray``
     and the seeds: where logs and the model went, and where it ran, do not change the agent
     (:func:`_one_seed` adds the run's own seed)."""
-    out, args = [], iter(argv)
-    for arg in args:
-        if arg in ("--log-folder", "--out"):
-            next(args, None)
-        elif arg in ("--seed", "--seeds", "--ray"):
-            next(args, None)  # the seed is the run's own; where it ran does not change it
-        elif arg not in ("--ship", "--force") and not arg.startswith(
-            ("--log-folder=", "--out=", "--seed=", "--seeds=", "--ray=")
-        ):
-            out.append(arg)
-    return out
+    valued = ("--log-folder", "--out", "--seed", "--seeds", "--ray")
+    return without(argv, valued, ("--ship", "--force"))

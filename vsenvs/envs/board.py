@@ -257,8 +257,9 @@ class BoardArmEnv(ServoEnv):
         return pose(np.diag([1.0, -1.0, -1.0]), _BOARD_CENTER) @ pose(np.eye(3), -self.board.center)
 
     def _draw_hand_eye(self) -> np.ndarray:
-        if isinstance(self._hand_eye_spec, str):  # a task that draws it overrides this
-            raise NotImplementedError(f"{type(self).__name__} draws no hand_eye")
+        """The episode's ``H``: the fixed one. A task that accepts ``"random"`` draws it in its
+        override (PBVS); the others refuse ``"random"`` at construction (IBVS2DArm)."""
+        assert not isinstance(self._hand_eye_spec, str), "'random' needs a task that draws H"
         return self._hand_eye_spec
 
     # -- the rig's context features (docs/contexts.md) ---------------------------------------

@@ -184,15 +184,6 @@ class PBVSArmEnv(BoardArmEnv):
     in [1, 4096] |
     | ``error_coordinates`` | ``"log"`` | ``"log"`` (``y`` above) or ``"euler"`` (Eq. (15)) |
     | ``goal`` | ``"taught"`` | the goal of the measured ``y``: ``"taught"``, ``"metric"`` (below) |
-
-    ``goal="taught"`` (the field's practice, "teach by showing"): the desired pose the
-    measured ``y`` is taken to is what the perception reports with the camera at the goal and
-    no noise (:meth:`~vsenvs.sensors.devices.BoardCamera.taught_pose`, re-taught at each reset,
-    so a context's intrinsics error is taught too), so ``y`` vanishes at the true goal however
-    the camera model is miscalibrated (it equals ``T_cstar_o`` with a calibrated camera).
-    ``"metric"`` takes it to the true ``T_cstar_o``: with ``intrinsics_error`` the measured
-    error at the true goal is then the PnP bias (about 20 mm at 3 %), which no law can servo
-    away. Success, the reward and ``error_true`` always use the true goal.
     | ``context`` | ``None`` | None, a dict or a distribution: the features win over their kwargs |
     | ``context_visible`` | ``False`` | append the context to the observation (docs/contexts.md) |
     | ``obs_type`` | ``"state"`` | ``"state"``, ``"pixels"`` or ``"state_pixels"`` (below) |
@@ -204,6 +195,15 @@ class PBVSArmEnv(BoardArmEnv):
     observation above and ``"pixels"``. The image goes through the sensor channel with the
     measurement (``latency`` delays it, a dropped frame holds the last one;
     docs/architecture.md, "Pixel observations").
+
+    ``goal="taught"`` (the field's practice, "teach by showing"): the desired pose the
+    measured ``y`` is taken to is what the perception reports with the camera at the goal and
+    no noise (:meth:`~vsenvs.sensors.devices.BoardCamera.taught_pose`, re-taught at each reset,
+    so a context's intrinsics error is taught too), so ``y`` vanishes at the true goal however
+    the camera model is miscalibrated (it equals ``T_cstar_o`` with a calibrated camera).
+    ``"metric"`` takes it to the true ``T_cstar_o``: with ``intrinsics_error`` the measured
+    error at the true goal is then the PnP bias (about 20 mm at 3 %), which no law can servo
+    away. Success, the reward and ``error_true`` always use the true goal.
 
     ``error_coordinates="euler"`` observes the paper's Euler-angle pose difference ``y = (t_E,
     Theta(R_E))``, ``Theta`` = XYZ Euler angles ordered by axis (docs/paper000.md §1.4, variant
