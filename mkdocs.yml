@@ -52,6 +52,7 @@ nav:
   - Home: README.md
   - Environments: environments.md
   - Contexts: contexts.md
+  - Batched vector envs: vector.md
   - Examples: examples.md
   - Architecture: architecture.md
   - Conventions: conventions.md

@@ -48,7 +48,9 @@ ROWS: tuple[tuple[str, dict[str, Any], bool], ...] = tuple(
     (d.id, dict(kwargs), ppo) for d in DECLARATIONS.values() for kwargs, ppo in d.speed
 )
 #: Copies per vector env of the training configurations (the rows with PPO).
-VECTOR_SIZES = (1, 8, 64)
+VECTOR_SIZES = (1, 16, 64, 256)
+#: The native batched vectorization (docs/vector.md).
+BATCHED = "vector_entry_point"
 
 
 def _median_rate(run, repeats: int) -> float:
@@ -75,31 +77,49 @@ def random_steps(env: gym.Env, steps: int) -> tuple[int, float]:
     return steps, wall
 
 
-def vector_rate(env_id: str, kwargs: dict, n_envs: int, steps: int) -> tuple[int, float]:
-    """``gym.make_vec(..., vectorization_mode="sync")`` of ``n_envs`` copies, random actions,
-    autoreset inside the timed steps: ``(env steps, seconds)`` over ``steps`` vector steps."""
-    venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="sync", **kwargs)
+def vector_rates(
+    env_id: str, kwargs: dict, n_envs: int, mode: str, steps: int, repeats: int
+) -> float | None:
+    """Median env steps/s of ``gym.make_vec(..., vectorization_mode=mode)`` with ``n_envs``
+    copies over ``repeats`` blocks of ``steps`` vector steps (random actions, autoreset inside
+    the timed steps); None where the ID has no batch of that configuration."""
+    try:
+        venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode=mode, **kwargs)
+    except (gym.error.Error, ValueError):
+        if mode == "sync":
+            raise
+        return None
     venv.reset(seed=0)
     venv.action_space.seed(0)
     actions = [venv.action_space.sample() for _ in range(steps)]
-    t0 = time.perf_counter()
-    for action in actions:
-        venv.step(action)
-    wall = time.perf_counter() - t0
+
+    def block() -> tuple[int, float]:
+        t0 = time.perf_counter()
+        for action in actions:
+            venv.step(action)
+        return n_envs * steps, time.perf_counter() - t0
+
+    rate = _median_rate(block, repeats)
     venv.close()
-    return n_envs * steps, wall
+    return rate
 
 
 def vector_table(rates: dict) -> list[str]:
-    """Env steps/s of the sync vector env for each training configuration and size."""
-    sizes = sorted({n for _, n in rates})
+    """Env steps/s of each training configuration and size: ``make_vec`` sync, and the
+    native batch (``vector_entry_point``) with its ratio to sync where the ID has one."""
+    sizes = sorted({n for _, _, n in rates})
     lines = [
-        "| environment (sensor) | " + " | ".join(f"N = {n}" for n in sizes) + " |",
-        "| --- | " + " | ".join("---" for _ in sizes) + " |",
+        "| environment (sensor) | vectorization | " + " | ".join(f"N = {n}" for n in sizes) + " |",
+        "| --- | --- | " + " | ".join("---" for _ in sizes) + " |",
     ]
-    for key in dict.fromkeys(k for k, _ in rates):
+    for key in dict.fromkeys(k for k, _, _ in rates):
         label = _row_label(key[0], dict(key[1]))
-        lines.append(f"| {label} | " + " | ".join(f"{rates[(key, n)]:.0f}" for n in sizes) + " |")
+        sync = [rates[(key, "sync", n)] for n in sizes]
+        lines.append(f"| {label} | sync | " + " | ".join(f"{r:.0f}" for r in sync) + " |")
+        batched = [rates.get((key, BATCHED, n)) for n in sizes]
+        if all(r is not None for r in batched):
+            cells = [f"{r:.0f} ({r / q:.1f}x)" for r, q in zip(batched, sync, strict=True)]  # type: ignore[operator]
+            lines.append(f"| {label} | batched (x sync) | " + " | ".join(cells) + " |")
     return lines
 
 
@@ -179,7 +199,9 @@ def env_table(rows: dict) -> list[str]:
     return lines
 
 
-def target_table(rows: dict, split: dict, step_rtf: float, period: float) -> list[str]:
+def target_table(
+    rows: dict, split: dict, step_rtf: float, period: float, vector: dict
+) -> list[str]:
     """The issue's targets against the values measured in this run, each short one with the
     measured reason (where the time goes)."""
     keypoints, rendered = split[SENSORS[0]], split[SENSORS[1]]
@@ -246,6 +268,15 @@ def target_table(rows: dict, split: dict, step_rtf: float, period: float) -> lis
     }
     for label, value, floor in parts(keypoints):
         checks.append((f"PBVS {label} / its floor", value / floor, 2.0, False, "x", reasons[label]))
+    sizes = sorted({n for _, _, n in vector})
+    n = 64 if 64 in sizes else sizes[-1]  # the issue's size, or the largest measured
+    for key in dict.fromkeys(k for k, _, _ in vector):
+        batched, sync = vector.get((key, BATCHED, n)), vector[(key, "sync", n)]
+        label = _row_label(key[0], dict(key[1]))
+        # Without a native batch the fastest vectorization is sync's own (a ratio of 1).
+        ratio = 1.0 if batched is None else batched / sync
+        why = "no native batch (docs/vector.md): copies are stepped one at a time"
+        checks.append((f"{label}, batched / sync at N = {n}", ratio, 10.0, True, "x", why))
     for label, r in (("PBVS", pbvs), ("cable", cable), ("IBVS3D", ibvs)):
         if "ppo_steps_per_s" in r:
             ratio = r["ppo_steps_per_s"] / r["ppo_trivial_steps_per_s"]
@@ -298,17 +329,22 @@ def main(argv: list[str]) -> int:
     parser.add_argument(
         "--physics-seconds", type=positive_number, default=0.3, help="raw mj_step timing"
     )
+    parser.add_argument(
+        "--vector-sizes", type=pos, nargs="+", default=list(VECTOR_SIZES), help="copies N"
+    )
     parser.add_argument("--out", type=Path, default=Path("results"))
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     rows = {}
     for env_id, kwargs, ppo in tqdm(ROWS, desc="environments"):
         rows[(env_id, tuple(kwargs.items()))] = measure_row(env_id, kwargs, ppo, args)
-    vector = {}
+    vector: dict[tuple, float | None] = {}
     trained = [(env_id, kwargs) for env_id, kwargs, ppo in ROWS if ppo]
-    for (env_id, kwargs), n in tqdm(list(itertools.product(trained, VECTOR_SIZES)), desc="vector"):
-        run = functools.partial(vector_rate, env_id, kwargs, n, max(args.steps // n, 2))
-        vector[((env_id, tuple(kwargs.items())), n)] = _median_rate(run, args.repeats)
+    grid = list(itertools.product(trained, ("sync", BATCHED), args.vector_sizes))
+    for (env_id, kwargs), mode, n in tqdm(grid, desc="vector"):
+        steps = max(args.steps * 4 // n, 4)
+        rate = vector_rates(env_id, kwargs, n, mode, steps, args.repeats)
+        vector[((env_id, tuple(kwargs.items())), mode, n)] = rate
     split = {}
     for sensor, size in tqdm(SENSORS, desc="PBVS split"):
         steps = args.split_steps if sensor == "keypoints" else max(args.split_steps // 10, 10)
@@ -319,7 +355,7 @@ def main(argv: list[str]) -> int:
         "",
         *env_table(rows),
         "",
-        "## Vector envs (`gym.make_vec`, sync, random actions with autoreset; env steps/s)",
+        "## Vector envs (`gym.make_vec`, random actions with autoreset; env steps/s)",
         "",
         *vector_table(vector),
         "",
@@ -334,7 +370,7 @@ def main(argv: list[str]) -> int:
         "",
         "## Targets (issue 14)",
         "",
-        *target_table(rows, split, step_rtf, split[SENSORS[0]]["period"]),
+        *target_table(rows, split, step_rtf, split[SENSORS[0]]["period"], vector),
         "",
         "```json",
         json.dumps(provenance(), indent=1),

@@ -125,7 +125,14 @@ def pose(R: ArrayLike, t: ArrayLike) -> np.ndarray:
 
 
 def inverse(T: np.ndarray) -> np.ndarray:
-    """``T^{-1}`` of a rigid transform, computed as ``(R^T, -R^T t)``."""
+    """``T^{-1}`` of a rigid transform, computed as ``(R^T, -R^T t)``; ``(N, 4, 4)`` of ``(N, 4,
+    4)``."""
+    if T.ndim > 2:
+        R_T = np.swapaxes(T[..., :3, :3], -1, -2)
+        out = np.broadcast_to(_IDENTITY4, T.shape).copy()
+        out[..., :3, :3] = R_T
+        out[..., :3, 3] = -(R_T @ T[..., :3, 3, None])[..., 0]
+        return out
     R_T = T[:3, :3].T
     return pose(R_T, -R_T @ T[:3, 3])
 
@@ -169,9 +176,38 @@ would lose two digits at 0.2 rad, all of them below 1e-8 rad)."""
 
 
 def exp_se3(nu: np.ndarray) -> np.ndarray:
-    """Rigid motion ``exp(hat(nu))`` of the twist ``nu = (v, w)`` held for unit time."""
+    """Rigid motion ``exp(hat(nu))`` of the twist ``nu = (v, w)`` held for unit time;
+    ``(N, 4, 4)`` of ``(N, 6)`` (the batched environments, :mod:`vsenvs.envs.batched`)."""
     nu = np.asarray(nu, dtype=float)
+    if nu.shape != (6,):
+        return _exp_se3_batch(nu)
     return pose(exp_so3(nu[3:]), _left_jacobian(nu[3:]) @ nu[:3])
+
+
+def _exp_se3_batch(nu: np.ndarray) -> np.ndarray:
+    """:func:`exp_se3` of each row of ``nu`` ``(N, 6)``: the same coefficients as
+    :func:`_left_jacobian` (its series below :data:`_SERIES_BELOW`), evaluated on arrays."""
+    if nu.ndim != 2 or nu.shape[1] != 6:
+        raise ValueError(f"twists must have shape (6,) or (N, 6), got {nu.shape}")
+    phi = nu[:, 3:]
+    theta = np.sqrt(np.einsum("ij,ij->i", phi, phi))
+    half = 0.5 * theta
+    safe = np.where(half == 0.0, 1.0, half)
+    a = np.where(half == 0.0, 0.5, 0.5 * (np.sin(safe) / safe) ** 2)
+    t2 = theta * theta
+    series = 1 / 6 + t2 * (
+        -1 / 120 + t2 * (1 / 5040 + t2 * (-1 / 362880 + t2 * (1 / 39916800 - t2 / 6227020800)))
+    )
+    big = np.where(theta < _SERIES_BELOW, 1.0, theta)
+    b = np.where(theta < _SERIES_BELOW, series, (big - np.sin(big)) / big**3)
+    K = np.zeros((len(nu), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -phi[:, 2], phi[:, 1], -phi[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = phi[:, 2], -phi[:, 1], phi[:, 0]
+    V = np.eye(3) + a[:, None, None] * K + b[:, None, None] * (K @ K)
+    T = np.broadcast_to(_IDENTITY4, (len(nu), 4, 4)).copy()
+    T[:, :3, :3] = exp_so3(phi)
+    T[:, :3, 3] = (V @ nu[:, :3, None])[..., 0]
+    return T
 
 
 def log_se3(T: np.ndarray) -> np.ndarray:

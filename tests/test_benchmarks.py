@@ -203,6 +203,7 @@ def test_speed_reports_every_row_the_split_against_its_floors_and_each_target(tm
 
     argv = ["--steps", "5", "--rendered-steps", "2", "--repeats", "1", "--split-steps", "5"]
     argv += ["--ppo-steps", "0", "--physics-seconds", "0.01", "--out", str(tmp_path)]
+    argv += ["--vector-sizes", "1", "4"]
     assert speed.main(argv) == 0
     out = capsys.readouterr().out
     assert out == (tmp_path / "speed.md").read_text()
@@ -214,8 +215,9 @@ def test_speed_reports_every_row_the_split_against_its_floors_and_each_target(tm
         for line in targets.splitlines()
         if "| >=" in line or "| <=" in line
     ]
-    assert len(cells) == 11
+    assert len(cells) == 11 + sum(ppo for _, _, ppo in speed.ROWS)  # + batched / sync each
     for verdict, why in cells:
         assert (verdict, why) == ("met", "") or (verdict.startswith("short by ") and why)
     assert "its floor (ms)" in out
-    assert all(f"N = {n}" in out for n in speed.VECTOR_SIZES)
+    assert "N = 1 |" in out and "N = 4 |" in out
+    assert "| IBVS3D-v1 (ideal, points) | batched (x sync) |" in out

@@ -28,5 +28,6 @@ for _declaration in DECLARATIONS.values():
         entry_point=_declaration.entry_point,
         max_episode_steps=_declaration.max_episode_steps,
         kwargs=dict(_declaration.kwargs),
+        vector_entry_point=_declaration.vector_entry_point,
     )
     ENV_IDS.append(_declaration.id)

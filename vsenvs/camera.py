@@ -60,12 +60,18 @@ def mj_to_cv(T_world_mj: np.ndarray) -> np.ndarray:
 
 
 def transform_points(T_a_b: np.ndarray, points_b: np.ndarray) -> np.ndarray:
-    """Points ``(N, 3)`` given in frame b expressed in frame a: ``R p + t`` with ``T_a_b``."""
+    """Points ``(N, 3)`` given in frame b expressed in frame a: ``R p + t`` with ``T_a_b``;
+    with a batch axis, ``(B, N, 3)`` by ``(B, 4, 4)`` (the batched environments)."""
     T = np.asarray(T_a_b, dtype=float)
-    if T.shape != (4, 4) or not np.isfinite(T).all():
+    if T.shape[-2:] != (4, 4) or not np.isfinite(T).all():
         raise ValueError(f"T_a_b must be a finite 4x4 transform, got shape {T.shape}")
-    points = _finite(points_b, 3, "points_b")
-    return points @ T[:3, :3].T + T[:3, 3]
+    if T.ndim == 2:
+        points = _finite(points_b, 3, "points_b")
+        return points @ T[:3, :3].T + T[:3, 3]
+    points = np.asarray(points_b, dtype=float)
+    if points.shape[:-2] != T.shape[:-2] or points.shape[-1] != 3:
+        raise ValueError(f"points_b must have shape {T.shape[:-2]} + (N, 3), got {points.shape}")
+    return points @ np.swapaxes(T[..., :3, :3], -1, -2) + T[..., None, :3, 3]
 
 
 @dataclass(frozen=True)
@@ -146,15 +152,16 @@ class CameraModel:
         Returns ``(pixels (N, 2), depth (N,) m, in_front (N,) bool)``: ``u = fx x/z + cx``,
         ``v = fy y/z + cy``, ``depth = z``; ``in_front`` is ``z > 0``, and the pixels of points
         not in front are NaN. Whether a pixel lies on the image is :meth:`in_image`. A single
-        point ``(3,)`` is taken as ``(1, 3)`` (likewise a single pixel in :meth:`back_project`).
+        point ``(3,)`` is taken as ``(1, 3)`` (likewise a single pixel in :meth:`back_project`);
+        ``(B, N, 3)`` (a batch of point sets) gives ``(B, N, 2)``, ``(B, N)``, ``(B, N)``.
         """
-        points = _finite(points_cv, 3, "points_cv")
-        z = points[:, 2]
+        points = _finite(points_cv, 3, "points_cv", batched=True)
+        z = points[..., 2]
         in_front = z > 0.0
         safe_z = np.where(in_front, z, np.nan)
-        pixels = np.empty((len(points), 2))
-        pixels[:, 0] = self.fx * points[:, 0] / safe_z + self.cx
-        pixels[:, 1] = self.fy * points[:, 1] / safe_z + self.cy
+        pixels = np.empty((*points.shape[:-1], 2))
+        pixels[..., 0] = self.fx * points[..., 0] / safe_z + self.cx
+        pixels[..., 1] = self.fy * points[..., 1] / safe_z + self.cy
         return pixels, z.copy(), in_front
 
     def back_project(self, pixels: np.ndarray, depth: ArrayLike) -> np.ndarray:
@@ -191,9 +198,9 @@ class CameraModel:
         NaN pixels (points behind the camera from :meth:`project`) are outside.
         """
         pixels = np.asarray(pixels, dtype=float)
-        if pixels.ndim != 2 or pixels.shape[1] != 2:
-            raise ValueError(f"pixels must have shape (N, 2), got {pixels.shape}")
-        u, v = pixels[:, 0], pixels[:, 1]
+        if pixels.ndim < 2 or pixels.shape[-1] != 2:
+            raise ValueError(f"pixels must have shape (N, 2) or (B, N, 2), got {pixels.shape}")
+        u, v = pixels[..., 0], pixels[..., 1]
         return (u >= -0.5) & (u < self.width - 0.5) & (v >= -0.5) & (v < self.height - 0.5)
 
     def check_rgbd(self, rgb: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -253,12 +260,13 @@ def blob_depth(depth: np.ndarray, blob: np.ndarray) -> tuple[np.ndarray, float] 
     return (centroid, float(np.median(values))) if values.size else None
 
 
-def _finite(array: np.ndarray, columns: int, name: str) -> np.ndarray:
-    """``array`` as a float ``(N, columns)`` array (a single row is accepted), all finite."""
+def _finite(array: np.ndarray, columns: int, name: str, batched: bool = False) -> np.ndarray:
+    """``array`` as a float ``(N, columns)`` array (a single row is accepted; ``batched``:
+    also ``(B, N, columns)``), all finite."""
     out = np.asarray(array, dtype=float)
     if out.ndim == 1:
         out = out[None, :]
-    if out.ndim != 2 or out.shape[1] != columns:
+    if out.ndim not in ((2, 3) if batched else (2,)) or out.shape[-1] != columns:
         raise ValueError(f"{name} must have shape (N, {columns}), got {np.shape(array)}")
     if not np.isfinite(out).all():
         raise ValueError(f"{name} must be finite")

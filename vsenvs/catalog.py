@@ -94,6 +94,9 @@ class Declaration:
         task_of: for a goal variant, the task whose dynamics, seeds, success, conditions and
             error key it shares (its agents are compared on that task's terms).
         kwargs: registration kwargs (defaults a variant sets on its entry point).
+        vector_entry_point: ``"module:callable"`` building the native batched environment
+            of ``gym.make_vec(..., vectorization_mode="vector_entry_point")`` (docs/vector.md),
+            or None where the ID has none.
     """
 
     id: str
@@ -112,6 +115,7 @@ class Declaration:
     speed: tuple[tuple[Mapping[str, Any], bool], ...] = ()
     task_of: str | None = None
     kwargs: Mapping[str, Any] = field(default_factory=dict)
+    vector_entry_point: str | None = None
 
     @property
     def task(self) -> Declaration:
@@ -254,6 +258,7 @@ declare(
     },
     train_kwargs=_IDEAL,
     quick=True,
+    vector_entry_point="vsenvs.envs.ibvs3d_vector:IBVS3DVectorEnv",
     speed=(
         (_IDEAL, True),
         ({"robot": "iiwa7", "sensor": "points"}, False),

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from controllers import validate
-from controllers.geometry import exp_so3, inverse, norm, pose, principal_axes
+from controllers.geometry import exp_so3, inverse, pose, principal_axes
 from vsenvs.camera import INTRINSICS_ERROR, CameraModel, transform_points
 from vsenvs.contexts import ContextSpace, Feature
 from vsenvs.envs.base import GOALS, SCENE_CAMERA, ServoEnv
@@ -415,10 +415,9 @@ class IBVS3DEnv(ServoEnv):
         return self.true_features()  # a point never seen keeps its true position
 
     def _observe(self, reading: Reading) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        target, root_n = self.target_features, math.sqrt(self.n_points)
-        e_true = (self._frame_features() - target).ravel()
-        e_meas = (reading.value - self.goal_features).ravel()
-        e_M_true = norm(e_true) / root_n
+        e_true, e_meas, e_M_true, e_M = point_errors(
+            self._frame_features(), reading.value, self.target_features, self.goal_features
+        )
         limits = self.plant.velocity_limits()
         observation = {  # projected onto the Box by the template (and the goal variant)
             "features": reading.value.ravel(),
@@ -426,11 +425,11 @@ class IBVS3DEnv(ServoEnv):
             "velocity_limits": np.array(limits, dtype=np.float32),
         }
         info = {
-            "is_success": e_M_true < self.success_tolerance,
+            "is_success": bool(e_M_true < self.success_tolerance),
             "error_true": e_true,
             "error_measured": e_meas,
-            "e_M_true": e_M_true,
-            "e_M": norm(e_meas) / root_n,
+            "e_M_true": float(e_M_true),
+            "e_M": float(e_M),
             "visible": reading.seen.copy(),
         }
         return observation, info
@@ -463,11 +462,25 @@ class IBVS3DEnv(ServoEnv):
             p0 = direction / np.linalg.norm(direction) * rng.uniform(0.02, 0.08)
         return exp_so3(np.deg2rad(theta) * axis), np.array(p0, dtype=float)
 
-    def _enough_points(self, seen: np.ndarray) -> bool:
-        return int(seen.sum()) >= self.min_visible_points
+    def _enough_points(self, seen: np.ndarray) -> Any:
+        """Whether a frame's mask ``(n,)`` (or ``(N, n)``: one per copy) counts as a detection."""
+        return np.sum(seen, axis=-1) >= self.min_visible_points
 
     def _all_in_view(self) -> bool:
         return bool(np.all(self.point_camera.in_view(self.true_features())))
+
+
+def point_errors(
+    s: np.ndarray, measured: np.ndarray, s_star: np.ndarray, goal: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(s - s*, s_measured - s*_goal, e_M_true, e_M)``: the errors ``(..., 3n)`` and their RMS
+    over the n points ``|e| / sqrt(n)`` (002 §V); any leading batch axes."""
+    n = s.shape[-2]
+    e_true = (s - s_star).reshape(*s.shape[:-2], 3 * n)
+    e_meas = (measured - goal).reshape(*measured.shape[:-2], 3 * n)
+    root_n = math.sqrt(n)
+    rms = [np.sqrt(np.einsum("...i,...i->...", e, e)) / root_n for e in (e_true, e_meas)]
+    return e_true, e_meas, rms[0], rms[1]
 
 
 def _scene(robot: str, s_star: np.ndarray, colors: np.ndarray) -> Any:

@@ -35,6 +35,8 @@ __all__ = [
     "VELOCITY_LIMIT_RULES",
     "camera_device",
     "device_spec",
+    "exceeds",
+    "rigid_motion",
 ]
 
 CAMERA = "camera"
@@ -55,6 +57,20 @@ VELOCITY_LIMIT_RULES: dict[str, Callable[..., tuple[float, float]]] = {
 }
 
 
+def exceeds(twist: np.ndarray, limits: np.ndarray) -> np.ndarray:
+    """Whether the twist ``(v, w)`` exceeds the limits ``(v^M, w^M)`` (relative tolerance
+    1e-6); any leading batch axes (``twist (..., 6)``, ``limits (..., 2)``)."""
+    v, w = twist[..., :3], twist[..., 3:]
+    speed = np.sqrt(np.stack([(v * v).sum(-1), (w * w).sum(-1)], -1))
+    return (speed > limits * (1 + 1e-6)).any(-1)
+
+
+def rigid_motion(T_world_camera: np.ndarray, twist: np.ndarray, period: float) -> np.ndarray:
+    """The ideal device's next pose ``T exp(T_s nu^)`` (docs/paper002.md §3.1); any leading
+    batch axis (``(N, 4, 4)`` by ``(N, 6)``)."""
+    return T_world_camera @ exp_se3(period * twist)
+
+
 class _CameraDevice(ABC):
     """What both carriers share: the held twist judged against the limits last reported.
 
@@ -71,10 +87,9 @@ class _CameraDevice(ABC):
         return self.limits
 
     def act(self, twist: np.ndarray, period: float) -> dict[str, Any]:
-        limits = self.limits
-        speed = np.linalg.norm(twist[:3]), np.linalg.norm(twist[3:])
-        saturated = speed[0] > limits[0] * (1 + 1e-6) or speed[1] > limits[1] * (1 + 1e-6)
-        info = {"twist": twist, "velocity_limits": np.array(limits), "saturated": bool(saturated)}
+        limits = np.array(self.limits)
+        saturated = bool(exceeds(twist, limits))
+        info = {"twist": twist, "velocity_limits": limits, "saturated": saturated}
         return {**info, **self.move(twist, period)}
 
     def at_rest(self) -> dict[str, Any]:
@@ -113,7 +128,7 @@ class IdealCameraDevice(_CameraDevice):
         return self.nominal
 
     def move(self, twist: np.ndarray, period: float) -> dict[str, Any]:
-        self.place(self.T_world_camera @ exp_se3(period * twist))
+        self.place(rigid_motion(self.T_world_camera, twist, period))
         self.sim.kinematics()  # the mocap camera where the pose says (rendered sensors)
         return {}
 

@@ -34,7 +34,17 @@ import numpy as np
 
 from controllers import validate
 
-__all__ = ["DROPOUT", "Measurement", "MeasurementChannel", "Reading", "Realism", "all_seen"]
+__all__ = [
+    "DROPOUT",
+    "BatchChannel",
+    "Measurement",
+    "MeasurementChannel",
+    "Reading",
+    "Realism",
+    "all_seen",
+    "dropped",
+    "hold",
+]
 
 #: ``dropout``: at most 99 % of the frames lost (1 would never measure: the task is blind).
 DROPOUT = validate.Interval(0.0, 0.99)
@@ -115,6 +125,19 @@ def all_seen(seen: np.ndarray) -> bool:
     return bool(np.asarray(seen).all())
 
 
+def dropped(rng: np.random.Generator, dropout: float) -> bool:
+    """Whether a frame is lost: one draw of ``rng`` when ``dropout > 0``, none otherwise (so a
+    setting without dropout leaves the stream untouched)."""
+    return dropout > 0 and rng.random() < dropout
+
+
+def hold(held: np.ndarray, value: np.ndarray, seen: np.ndarray) -> np.ndarray:
+    """``value`` where ``seen``, ``held`` elsewhere: ``seen`` has the leading shape of
+    ``value`` (a frame ``()``, per feature ``(k,)``, or either with a batch axis in front)."""
+    mask = seen.reshape(seen.shape + (1,) * (np.ndim(held) - seen.ndim))
+    return np.where(mask, value, held)
+
+
 class MeasurementChannel:
     """A sensor followed by dropout, latency and hold (module docstring).
 
@@ -161,17 +184,78 @@ class MeasurementChannel:
         if self._noise is None or self._dropout is None:
             raise RuntimeError("the measurement channel is read before its first reset")
         frame = self.measure(self._noise)
-        if self.realism.dropout > 0 and self._dropout.random() < self.realism.dropout:
+        if dropped(self._dropout, self.realism.dropout):
             return Measurement(frame.value, np.zeros_like(frame.seen, dtype=bool))  # no image
         return frame
 
     def _hold(self, frame: Measurement) -> Reading:
         seen = np.asarray(frame.seen, dtype=bool)
-        mask = seen.reshape(seen.shape + (1,) * (self._held.ndim - seen.ndim))
-        self._held = np.where(mask, frame.value, self._held)
+        self._held = hold(self._held, frame.value, seen)
         if frame.image is not None:
             self._image = frame.image
         ok = self.frame_ok(seen)
         self._lost = 0 if ok else self._lost + 1
         self._seen_once = self._seen_once or ok
         return Reading(self._held.copy(), seen.copy(), self._lost, self._seen_once, self._image)
+
+    def state(self) -> tuple[np.ndarray, int, bool, list[Measurement]]:
+        """``(held value, lost frames, seen once, queued frames oldest first)``: what a
+        :class:`BatchChannel` continues from after this channel's reset."""
+        return self._held.copy(), self._lost, self._seen_once, list(self._queue)
+
+
+class BatchChannel:
+    """The channel of N copies of one task on arrays with a leading batch axis.
+
+    Each copy starts from its own :class:`MeasurementChannel`'s reset (:meth:`load`), so its
+    first frame, streams and queue are the single environment's; a step then delivers the
+    batch's frames (``value (N, ...)``, ``seen (N, ...)``) through the same :func:`dropped`
+    draws of each copy's ``dropout`` stream, the same latency and the same :func:`hold`.
+    ``frame_ok`` maps a batch of masks to ``(N,)`` bools; ``value_shape`` and ``seen_shape`` are
+    one copy's. No images: the batched environments observe states only.
+    """
+
+    def __init__(
+        self,
+        num: int,
+        realism: Realism,
+        frame_ok: Callable[[np.ndarray], np.ndarray],
+        value_shape: tuple[int, ...],
+        seen_shape: tuple[int, ...],
+    ) -> None:
+        self.num, self.realism, self.frame_ok = num, realism, frame_ok
+        self.dropout_rngs: list[np.random.Generator | None] = [None] * num
+        self.lost = np.zeros(num, dtype=int)
+        self.seen_once = np.zeros(num, dtype=bool)
+        self.held = np.zeros((num, *value_shape))
+        steps = realism.latency_steps
+        self._values = np.zeros((num, steps, *value_shape))  # the latency ring's frames
+        self._seen = np.zeros((num, steps, *seen_shape), dtype=bool)
+        self._head = 0  # the ring's oldest slot (shared: a reset fills a copy's every slot)
+
+    def load(self, i: int, channel: MeasurementChannel, dropout: np.random.Generator) -> None:
+        """Continue copy ``i`` from ``channel`` just reset (its first reading delivered)."""
+        held, lost, seen_once, queue = channel.state()
+        self.held[i], self.lost[i], self.seen_once[i] = held, lost, seen_once
+        for slot, frame in enumerate(queue):  # every queued frame is the first one
+            self._values[i, slot] = frame.value
+            self._seen[i, slot] = frame.seen
+        self.dropout_rngs[i] = dropout
+
+    def read(self, value: np.ndarray, seen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Deliver the batch's frames now; ``(held values, delivered masks)`` of the frames
+        taken ``latency`` ago, and the counters updated."""
+        seen = np.array(seen, dtype=bool)
+        for i, rng in enumerate(self.dropout_rngs):
+            if rng is not None and dropped(rng, self.realism.dropout):
+                seen[i] = False
+        if self.realism.latency_steps:
+            head = self._head
+            value, self._values[:, head] = self._values[:, head].copy(), value
+            seen, self._seen[:, head] = self._seen[:, head].copy(), seen
+            self._head = (head + 1) % self.realism.latency_steps
+        self.held = hold(self.held, value, seen)
+        ok = self.frame_ok(seen)
+        self.lost = np.where(ok, 0, self.lost + 1)
+        self.seen_once |= ok
+        return self.held.copy(), seen

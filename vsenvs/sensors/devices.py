@@ -39,6 +39,8 @@ __all__ = [
     "BoardCamera",
     "CameraSensor",
     "PointCamera",
+    "depth_scale",
+    "perceived_points",
 ]
 
 Pose = Callable[[], np.ndarray]
@@ -192,9 +194,23 @@ class PointCamera(CameraSensor):
             points, seen = detect_markers(rgb, depth, self.perceived, self.colors, self.radius)
             return Measurement(points, seen)
         s = self.true_points()
-        scale = 1.0 + rng.uniform(-self.depth_noise, self.depth_noise, (len(s), 1))
         seen = self.in_view(s) if self.check_visibility else np.ones(len(s), dtype=bool)
-        return Measurement((s * scale) @ self._seen_as.T, seen)
+        return Measurement(
+            perceived_points(s, depth_scale(rng, self.depth_noise, len(s)), self._seen_as), seen
+        )
+
+
+def depth_scale(rng: np.random.Generator, depth_noise: float, n: int) -> np.ndarray:
+    """``1 + eps`` (n, 1), ``eps ~ U(-depth_noise, depth_noise)`` per point (docs/paper002.md
+    §3.4): one draw of the sensor's ``noise`` stream per frame."""
+    return 1.0 + rng.uniform(-depth_noise, depth_noise, (n, 1))
+
+
+def perceived_points(s: np.ndarray, scale: np.ndarray, seen_as: np.ndarray) -> np.ndarray:
+    """The points ``s`` (cv frame, m) scaled by ``scale`` and back-projected through the
+    perceived model, ``K'^-1 K (1 + eps) s``; any leading batch axes (``seen_as`` ``(..., 3,
+    3)``)."""
+    return (s * scale) @ np.swapaxes(seen_as, -1, -2)
 
 
 class BallCamera(CameraSensor):

@@ -1,0 +1,211 @@
+"""The native batched vector environments (vsenvs/envs/batched.py, docs/vector.md).
+
+The reference is Gymnasium's own ``SyncVectorEnv`` over ``gym.make``'s single environments
+with the same seeds and kwargs: a batch must give the same observations, rewards, flags and
+``info`` (integers and booleans equal, floats within 1e-12: the batch's array kernels may
+round differently from the single path's scalar ones), with latency, dropout, noise and
+contexts on, under both autoreset modes, through resets, time limits and partial resets.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import vsenvs  # noqa: F401  (registers the IDs)
+from controllers.geometry import exp_se3, inverse
+from vsenvs.catalog import DECLARATIONS
+
+ID = "vsenvs/IBVS3D-v1"
+ATOL = 1e-12
+#: Every realism kwarg on: the sensor's noise, the channel's latency and dropout (with lost
+#: frames tolerated, so episodes go on through them), plant and sensor drawn from "test".
+REALISM = {
+    "robot": "ideal",
+    "depth_noise": 0.02,
+    "latency": 0.1,
+    "dropout": 0.2,
+    "max_lost_frames": 2,
+    "context": "test",
+}
+CASES = {
+    "realism": REALISM,
+    "visible context, no visibility check": {
+        **REALISM,
+        "context_visible": True,
+        "check_visibility": False,
+        "min_visible_points": 4,
+    },
+    "fixed plant, metric goal": {
+        "robot": "ideal",
+        "context": {"intrinsics_error": 0.02, "depth_noise": 0.01},
+        "goal": "metric",
+        "initial_rotation_deg": 10.0,
+    },
+}
+
+
+def assert_same(batched: Any, reference: Any, where: str = "") -> None:
+    """``batched`` equals ``reference``: the same keys, shapes and dtypes; integers and
+    booleans equal, floats within :data:`ATOL`."""
+    if isinstance(reference, dict):
+        assert set(batched) == set(reference), (where, sorted(set(batched) ^ set(reference)))
+        for key in reference:
+            assert_same(batched[key], reference[key], f"{where}/{key}")
+        return
+    if isinstance(reference, tuple):  # what reset or step returns
+        assert len(batched) == len(reference), where
+        for k, (x, y) in enumerate(zip(batched, reference, strict=True)):
+            assert_same(x, y, f"{where}[{k}]")
+        return
+    a, b = np.asarray(batched), np.asarray(reference)
+    assert a.shape == b.shape and a.dtype == b.dtype, (where, a.shape, b.shape, a.dtype, b.dtype)
+    if b.dtype == object:  # final_obs: one observation (or None) per copy
+        for x, y in zip(a, b, strict=True):
+            assert (x is None) == (y is None), where
+            if y is not None:
+                assert_same(x, y, where)
+    elif b.dtype.kind == "f":
+        np.testing.assert_allclose(a, b, rtol=0, atol=ATOL, err_msg=where)
+    else:
+        np.testing.assert_array_equal(a, b, err_msg=where)
+
+
+def pair(num: int, mode: AutoresetMode, **kwargs: Any) -> tuple[gym.vector.VectorEnv, ...]:
+    """The batched environment and ``SyncVectorEnv``'s reference, built alike."""
+    batched = gym.make_vec(
+        ID, num, vectorization_mode="vector_entry_point", autoreset_mode=mode, **kwargs
+    )
+    reference = gym.make_vec(
+        ID, num, vectorization_mode="sync", vector_kwargs={"autoreset_mode": mode}, **kwargs
+    )
+    return batched, reference
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+@pytest.mark.parametrize("case", CASES)
+def test_a_seeded_batch_gives_the_episodes_of_single_environments(
+    case: str, mode: AutoresetMode
+) -> None:
+    batched, reference = pair(4, mode, max_episode_steps=40, **CASES[case])
+    assert batched.metadata["autoreset_mode"] == mode
+    assert_same(batched.reset(seed=11), reference.reset(seed=11), "reset")
+    rng, ends = np.random.default_rng(5), 0
+    for t in range(130):  # past three time limits, with terminations between
+        actions = rng.uniform(-1.3, 1.3, (4, 6))  # some beyond the bounds: clipped alike
+        step, expected = batched.step(actions), reference.step(actions)
+        assert_same(step, expected, f"step {t}")
+        assert batched.observation_space.contains(step[0])
+        ends += int((step[2] | step[3]).sum())
+    assert ends >= 12  # every copy's time limit at least three times
+    batched.close()
+    reference.close()
+
+
+def test_a_partial_reset_is_the_single_environments() -> None:
+    batched, reference = pair(3, AutoresetMode.NEXT_STEP, **REALISM)
+    batched.reset(seed=2)
+    reference.reset(seed=2)
+    actions = np.full((3, 6), 0.2)
+    batched.step(actions)
+    reference.step(actions)
+    mask = np.array([False, True, False])
+    options = {"reset_mask": mask}
+    assert_same(
+        batched.reset(seed=[None, 9, None], options=dict(options)),
+        reference.reset(seed=[None, 9, None], options=dict(options)),
+    )
+    assert_same(batched.step(actions), reference.step(actions))
+
+
+def test_seeded_resets_repeat() -> None:
+    env = gym.make_vec(ID, 3, vectorization_mode="vector_entry_point", **REALISM)
+    first = env.reset(seed=4)[0]
+    actions = np.tile(np.linspace(-0.5, 0.5, 6), (3, 1))
+    after = env.step(actions)[0]
+    again = env.reset(seed=4)[0]
+    assert all(np.array_equal(first[k], again[k]) for k in first)
+    assert all(np.array_equal(after[k], env.step(actions)[0][k]) for k in after)
+
+
+def test_the_spaces_are_the_single_environments_batched() -> None:
+    env = gym.make_vec(ID, 5, vectorization_mode="vector_entry_point", robot="ideal")
+    single = gym.make(ID, robot="ideal")
+    assert env.single_observation_space == single.observation_space
+    assert env.single_action_space == single.action_space
+    assert env.action_space.shape == (5, 6)
+    assert env.observation_space["features"].shape == (5, 18)
+
+
+def test_only_ids_with_a_batch_kernel_declare_a_vector_entry_point() -> None:
+    declared = {d.id for d in DECLARATIONS.values() if d.vector_entry_point}
+    assert declared == {ID}
+    assert gym.spec(ID).vector_entry_point is not None
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({}, "robot='ideal' and sensor='points'"),  # the default carrier is the iiwa
+        ({"robot": "ideal", "sensor": "rgbd"}, "robot='ideal' and sensor='points'"),
+        ({"robot": "ideal", "render_mode": "rgb_array"}, "does not render"),
+        ({"robot": "ideal", "obs_type": "pixels"}, "obs_type 'state'"),
+        ({"robot": "ideal", "autoreset_mode": "Disabled"}, "autoreset_mode"),
+        ({"robot": "ideal", "latency": 0.01}, "whole number of control periods"),
+    ],
+)
+def test_what_is_not_batched_is_a_clear_error(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        gym.make_vec(ID, 2, vectorization_mode="vector_entry_point", **kwargs)
+
+
+def test_num_envs_is_a_positive_int() -> None:
+    with pytest.raises(ValueError, match="num_envs"):
+        gym.make_vec(ID, 0, vectorization_mode="vector_entry_point", robot="ideal")
+
+
+@pytest.mark.parametrize(
+    "actions, match",
+    [
+        (np.zeros((3, 6)), r"shape \(3, 6\)"),
+        (np.zeros(6), "shape"),
+        (np.array([[0.0] * 5 + [np.nan]] * 2), "NaN or inf"),
+        (np.full((2, 6), "0.5"), "real numeric"),
+    ],
+)
+def test_a_malformed_batch_of_actions_is_a_clear_error(actions: np.ndarray, match: str) -> None:
+    env = gym.make_vec(ID, 2, vectorization_mode="vector_entry_point", robot="ideal")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=match):
+        env.step(actions)
+
+
+def test_step_before_reset_and_bad_reset_arguments_are_errors() -> None:
+    env = gym.make_vec(ID, 2, vectorization_mode="vector_entry_point", robot="ideal")
+    with pytest.raises(RuntimeError, match="before the first reset"):
+        env.step(np.zeros((2, 6)))
+    with pytest.raises(ValueError, match="first reset"):
+        env.reset(options={"reset_mask": np.array([True, False])})
+    with pytest.raises(ValueError, match="2 copies"):
+        env.reset(seed=[1, 2, 3])
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="reset_mask"):
+        env.reset(options={"reset_mask": np.array([1, 0])})
+    with pytest.raises(ValueError, match="unknown reset options"):
+        env.reset(options={"mode": 1})
+
+
+def test_batched_geometry_is_the_per_pose_geometry() -> None:
+    """The batch kernels' SE(3) helpers row by row (from rest to large angles)."""
+    rng = np.random.default_rng(0)
+    twists = rng.normal(size=(40, 6)) * np.repeat([0.0, 1e-7, 0.1, 3.0], 10)[:, None]
+    poses = exp_se3(twists)
+    for twist, T in zip(twists, poses, strict=True):
+        np.testing.assert_allclose(T, exp_se3(twist), rtol=0, atol=1e-14)
+    np.testing.assert_allclose(inverse(poses), [inverse(T) for T in poses], rtol=0, atol=0)
+    with pytest.raises(ValueError, match=r"\(N, 6\)"):
+        exp_se3(np.zeros((2, 5)))

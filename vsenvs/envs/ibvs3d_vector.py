@@ -1,0 +1,131 @@
+"""The 3-D IBVS task of paper 002 batched: N ideal-device cameras servoed on their point sets.
+
+``gym.make_vec("vsenvs/IBVS3D-v1", num_envs=N, vectorization_mode="vector_entry_point",
+robot="ideal", sensor="points", ...)``; every other kwarg as :class:`~vsenvs.envs.ibvs3d.
+IBVS3DEnv`'s. A step is the single environment's step on arrays (docs/vector.md): the ideal
+device's rigid motion ``T <- T exp(T_s nu^)`` (:func:`~vsenvs.robots.camera_devices.
+rigid_motion`), the points in each camera frame, the sensor's depth noise drawn from each
+copy's ``noise`` stream (:func:`~vsenvs.sensors.devices.depth_scale`) and its visibility,
+the channel (:class:`~vsenvs.sensors.channel.BatchChannel`) and the task's errors
+(:func:`~vsenvs.envs.ibvs3d.point_errors`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium.vector import AutoresetMode
+
+from controllers.geometry import inverse
+from vsenvs.camera import transform_points
+from vsenvs.envs.batched import BatchedServoEnv
+from vsenvs.envs.ibvs3d import IBVS3DEnv, point_errors
+from vsenvs.robots.camera_devices import exceeds, rigid_motion
+from vsenvs.sensors.channel import BatchChannel
+from vsenvs.sensors.devices import depth_scale, perceived_points
+
+__all__ = ["BATCHED", "IBVS3DVectorEnv"]
+
+#: The configuration the batch advances with array operations (the iiwa's servo and the
+#: rendered sensor are not batched: ``vectorization_mode="sync"`` vectorizes them).
+BATCHED = {"robot": "ideal", "sensor": "points"}
+
+
+class IBVS3DVectorEnv(BatchedServoEnv):
+    """``num_envs`` copies of :class:`~vsenvs.envs.ibvs3d.IBVS3DEnv` with ``robot="ideal"``,
+    ``sensor="points"``, advanced together (module docstring); ``max_episode_steps`` and
+    ``autoreset_mode`` as :class:`~vsenvs.envs.batched.BatchedServoEnv`'s."""
+
+    copies: Sequence[IBVS3DEnv]
+
+    def __init__(
+        self,
+        num_envs: int,
+        max_episode_steps: int | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        **kwargs: Any,
+    ) -> None:
+        chosen = {
+            key: kwargs.get(key, default)
+            for key, default in (("robot", "iiwa7"), ("sensor", "points"))
+        }
+        if chosen != BATCHED:
+            raise ValueError(
+                f"the batched IBVS3D-v1 needs robot='ideal' and sensor='points', got {chosen}: "
+                "use gym.make_vec(..., vectorization_mode='sync') for the iiwa or the RGB-D sensor"
+            )
+        super().__init__(lambda: IBVS3DEnv(**kwargs), num_envs, max_episode_steps, autoreset_mode)
+        env, N = self.copies[0], self.num_envs
+        n, names = env.n_points, env.context_space.names
+        self.T_world_camera = np.tile(np.eye(4), (N, 1, 1))
+        self.world_points = np.zeros((N, n, 3))
+        self.goal_features = np.zeros((N, n, 3))
+        self.seen_as = np.tile(np.eye(3), (N, 1, 1))
+        self.depth_noise = np.zeros(N)
+        self.context = {name: np.zeros(N) for name in names}
+        self.context_observed = np.zeros((N, len(names)), dtype=np.float32)
+        self._noise: list[np.random.Generator | None] = [None] * N
+        self.channel = BatchChannel(N, env.realism, env._enough_points, (n, 3), (n,))
+        self.limits = np.array(env.plant.nominal)  # the ideal device's (v^M, w^M), fixed
+
+    def _load(self, i: int) -> None:
+        env = self.copies[i]
+        streams = env._spawned
+        self.T_world_camera[i] = env.plant.T_world_camera
+        self.world_points[i] = env._world_points
+        self.goal_features[i] = env.goal_features
+        self.seen_as[i] = env.point_camera._seen_as
+        self.depth_noise[i] = env.point_camera.depth_noise
+        for name, value in (env.context or {}).items():
+            self.context[name][i] = value
+        if env.context_visible:
+            self.context_observed[i] = env._context_observed
+        self._noise[i] = streams.noise
+        self.channel.load(i, env.channel, streams.dropout)
+
+    def _advance(
+        self, actions: np.ndarray, clipped: np.ndarray
+    ) -> tuple[Any, np.ndarray, np.ndarray, dict[str, Any]]:
+        env, N = self.copies[0], self.num_envs
+        twist = actions * env.action_scale
+        saturated = exceeds(twist, self.limits)
+        self.T_world_camera = rigid_motion(self.T_world_camera, twist, env.control_period)
+        s = transform_points(inverse(self.T_world_camera), self.world_points)
+        n = s.shape[1]
+        seen = env.point_camera.in_view(s) if env.check_visibility else np.ones((N, n), bool)
+        draws = zip(self._noise, self.depth_noise, strict=True)
+        scale = np.stack([depth_scale(rng, d, n) for rng, d in draws])  # type: ignore[arg-type]
+        held, seen = self.channel.read(perceived_points(s, scale, self.seen_as), seen)
+        e_true, e_meas, e_M_true, e_M = point_errors(
+            s, held, env.target_features, self.goal_features
+        )
+        success = e_M_true < env.success_tolerance
+        limits = np.tile(self.limits, (N, 1))
+        observation = {
+            "features": held.reshape(N, -1),
+            "target": self.goal_features.reshape(N, -1).astype(np.float32),
+            "velocity_limits": limits.astype(np.float32),
+        }
+        if env.context_visible:
+            observation["context"] = self.context_observed.copy()
+        info = {
+            "action_clipped": clipped,
+            "context": {name: value.copy() for name, value in self.context.items()},
+            "twist": twist,
+            "velocity_limits": limits,
+            "saturated": saturated,
+            "is_success": success,
+            "error_true": e_true,
+            "error_measured": e_meas,
+            "e_M_true": e_M_true,
+            "e_M": e_M,
+            "visible": seen,
+            "target_visible": seen.all(-1),
+            "lost_frames": self.channel.lost.copy(),
+        }
+        terminated = (env.terminate_on_success & success) | (
+            self.channel.lost > env.max_lost_frames
+        )
+        return self._project(observation), -e_M_true, terminated, info
