@@ -19,8 +19,9 @@ from gymnasium.vector import AutoresetMode
 import vsenvs  # noqa: F401  (registers the IDs)
 from controllers.geometry import exp_se3, inverse
 from vsenvs.catalog import DECLARATIONS
+from vsenvs.envs.target_motion import human_like_motion
 
-ID = "vsenvs/IBVS3D-v1"
+ID, TRACKING = "vsenvs/IBVS3D-v1", "vsenvs/IBVS3DTracking-v1"
 ATOL = 1e-12
 #: Every realism kwarg on: the sensor's noise, the channel's latency and dropout (with lost
 #: frames tolerated, so episodes go on through them), plant and sensor drawn from "test".
@@ -32,20 +33,22 @@ REALISM = {
     "max_lost_frames": 2,
     "context": "test",
 }
-CASES = {
-    "realism": REALISM,
-    "visible context, no visibility check": {
-        **REALISM,
-        "context_visible": True,
-        "check_visibility": False,
-        "min_visible_points": 4,
-    },
-    "fixed plant, metric goal": {
-        "robot": "ideal",
-        "context": {"intrinsics_error": 0.02, "depth_noise": 0.01},
-        "goal": "metric",
-        "initial_rotation_deg": 10.0,
-    },
+CASES = {  # name: (ID, kwargs)
+    "realism": (ID, REALISM),
+    "visible context, no visibility check": (
+        ID,
+        {**REALISM, "context_visible": True, "check_visibility": False, "min_visible_points": 4},
+    ),
+    "fixed plant, metric goal": (
+        ID,
+        {
+            "robot": "ideal",
+            "context": {"intrinsics_error": 0.02, "depth_noise": 0.01},
+            "goal": "metric",
+            "initial_rotation_deg": 10.0,
+        },
+    ),
+    "tracking, realism": (TRACKING, {**REALISM, "motion_speed": 4.0}),
 }
 
 
@@ -75,13 +78,15 @@ def assert_same(batched: Any, reference: Any, where: str = "") -> None:
         np.testing.assert_array_equal(a, b, err_msg=where)
 
 
-def pair(num: int, mode: AutoresetMode, **kwargs: Any) -> tuple[gym.vector.VectorEnv, ...]:
+def pair(
+    num: int, mode: AutoresetMode, env_id: str = ID, **kwargs: Any
+) -> tuple[gym.vector.VectorEnv, ...]:
     """The batched environment and ``SyncVectorEnv``'s reference, built alike."""
     batched = gym.make_vec(
-        ID, num, vectorization_mode="vector_entry_point", autoreset_mode=mode, **kwargs
+        env_id, num, vectorization_mode="vector_entry_point", autoreset_mode=mode, **kwargs
     )
     reference = gym.make_vec(
-        ID, num, vectorization_mode="sync", vector_kwargs={"autoreset_mode": mode}, **kwargs
+        env_id, num, vectorization_mode="sync", vector_kwargs={"autoreset_mode": mode}, **kwargs
     )
     return batched, reference
 
@@ -91,7 +96,8 @@ def pair(num: int, mode: AutoresetMode, **kwargs: Any) -> tuple[gym.vector.Vecto
 def test_a_seeded_batch_gives_the_episodes_of_single_environments(
     case: str, mode: AutoresetMode
 ) -> None:
-    batched, reference = pair(4, mode, max_episode_steps=40, **CASES[case])
+    env_id, kwargs = CASES[case]
+    batched, reference = pair(4, mode, env_id, max_episode_steps=40, **kwargs)
     assert batched.metadata["autoreset_mode"] == mode
     assert_same(batched.reset(seed=11), reference.reset(seed=11), "reset")
     rng, ends = np.random.default_rng(5), 0
@@ -143,8 +149,8 @@ def test_the_spaces_are_the_single_environments_batched() -> None:
 
 def test_only_ids_with_a_batch_kernel_declare_a_vector_entry_point() -> None:
     declared = {d.id for d in DECLARATIONS.values() if d.vector_entry_point}
-    assert declared == {ID}
-    assert gym.spec(ID).vector_entry_point is not None
+    assert declared == {ID, TRACKING}
+    assert all(gym.spec(env_id).vector_entry_point is not None for env_id in declared)
 
 
 @pytest.mark.parametrize(
@@ -197,6 +203,13 @@ def test_step_before_reset_and_bad_reset_arguments_are_errors() -> None:
         env.reset(options={"reset_mask": np.array([1, 0])})
     with pytest.raises(ValueError, match="unknown reset options"):
         env.reset(options={"mode": 1})
+
+
+def test_the_batched_script_is_the_per_time_script() -> None:
+    times, centre = np.linspace(0.0, 45.0, 91), np.array([0.01, -0.02, 0.4])
+    batch = human_like_motion(times, centre, (0.1, 0.35), 1.5)
+    for t, M in zip(times, batch, strict=True):
+        np.testing.assert_allclose(M, human_like_motion(t, centre, (0.1, 0.35), 1.5), atol=1e-15)
 
 
 def test_batched_geometry_is_the_per_pose_geometry() -> None:

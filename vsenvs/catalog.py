@@ -279,6 +279,7 @@ declare(
     conditions={"robot iiwa7": Condition({"robot": "iiwa7"})},
     train_kwargs=_IDEAL,
     speed=((_IDEAL, False),),
+    vector_entry_point="vsenvs.envs.ibvs3d_vector:IBVS3DTrackingVectorEnv",
 )
 
 # -- classical 2-D IBVS on the rig of paper 000 -------------------------------------------------

@@ -1,12 +1,13 @@
-"""The 3-D IBVS task of paper 002 batched: N ideal-device cameras servoed on their point sets.
+"""The 3-D IBVS tasks of paper 002 batched: N ideal-device cameras servoed on their point sets.
 
 ``gym.make_vec("vsenvs/IBVS3D-v1", num_envs=N, vectorization_mode="vector_entry_point",
-robot="ideal", sensor="points", ...)``; every other kwarg as :class:`~vsenvs.envs.ibvs3d.
-IBVS3DEnv`'s. A step is the single environment's step on arrays (docs/vector.md): the ideal
-device's rigid motion ``T <- T exp(T_s nu^)`` (:func:`~vsenvs.robots.camera_devices.
-rigid_motion`), the points in each camera frame, the sensor's depth noise drawn from each
-copy's ``noise`` stream (:func:`~vsenvs.sensors.devices.depth_scale`) and its visibility,
-the channel (:class:`~vsenvs.sensors.channel.BatchChannel`) and the task's errors
+robot="ideal", sensor="points", ...)`` (and ``"vsenvs/IBVS3DTracking-v1"``, whose objects
+move); every other kwarg as :class:`~vsenvs.envs.ibvs3d.IBVS3DEnv`'s. A step is the single
+environment's step on arrays (docs/vector.md): the ideal device's rigid motion
+``T <- T exp(T_s nu^)`` (:func:`~vsenvs.robots.camera_devices.rigid_motion`), the points in
+each camera frame, the sensor's depth noise drawn from each copy's ``noise`` stream
+(:func:`~vsenvs.sensors.devices.depth_scale`) and its visibility, the channel
+(:class:`~vsenvs.sensors.channel.BatchChannel`) and the task's errors
 (:func:`~vsenvs.envs.ibvs3d.point_errors`).
 """
 
@@ -22,11 +23,13 @@ from controllers.geometry import inverse
 from vsenvs.camera import transform_points
 from vsenvs.envs.batched import BatchedServoEnv
 from vsenvs.envs.ibvs3d import IBVS3DEnv, point_errors
+from vsenvs.envs.ibvs3d_tracking import IBVS3DTrackingEnv
+from vsenvs.envs.target_motion import ScriptedObjectMotion, human_like_motion
 from vsenvs.robots.camera_devices import exceeds, rigid_motion
 from vsenvs.sensors.channel import BatchChannel
 from vsenvs.sensors.devices import depth_scale, perceived_points
 
-__all__ = ["BATCHED", "IBVS3DVectorEnv"]
+__all__ = ["BATCHED", "IBVS3DTrackingVectorEnv", "IBVS3DVectorEnv"]
 
 #: The configuration the batch advances with array operations (the iiwa's servo and the
 #: rendered sensor are not batched: ``vectorization_mode="sync"`` vectorizes them).
@@ -39,6 +42,8 @@ class IBVS3DVectorEnv(BatchedServoEnv):
     ``autoreset_mode`` as :class:`~vsenvs.envs.batched.BatchedServoEnv`'s."""
 
     copies: Sequence[IBVS3DEnv]
+    #: The single environment a copy is.
+    TASK: type[IBVS3DEnv] = IBVS3DEnv
 
     def __init__(
         self,
@@ -53,10 +58,12 @@ class IBVS3DVectorEnv(BatchedServoEnv):
         }
         if chosen != BATCHED:
             raise ValueError(
-                f"the batched IBVS3D-v1 needs robot='ideal' and sensor='points', got {chosen}: "
+                f"the batched {self.TASK.__name__} needs robot='ideal' and sensor='points', got "
+                f"{chosen}: "
                 "use gym.make_vec(..., vectorization_mode='sync') for the iiwa or the RGB-D sensor"
             )
-        super().__init__(lambda: IBVS3DEnv(**kwargs), num_envs, max_episode_steps, autoreset_mode)
+        task = self.TASK
+        super().__init__(lambda: task(**kwargs), num_envs, max_episode_steps, autoreset_mode)
         env, N = self.copies[0], self.num_envs
         n, names = env.n_points, env.context_space.names
         self.T_world_camera = np.tile(np.eye(4), (N, 1, 1))
@@ -92,6 +99,7 @@ class IBVS3DVectorEnv(BatchedServoEnv):
         twist = actions * env.action_scale
         saturated = exceeds(twist, self.limits)
         self.T_world_camera = rigid_motion(self.T_world_camera, twist, env.control_period)
+        self._move_object()
         s = transform_points(inverse(self.T_world_camera), self.world_points)
         n = s.shape[1]
         seen = env.point_camera.in_view(s) if env.check_visibility else np.ones((N, n), bool)
@@ -129,3 +137,34 @@ class IBVS3DVectorEnv(BatchedServoEnv):
             self.channel.lost > env.max_lost_frames
         )
         return self._project(observation), -e_M_true, terminated, info
+
+    def _move_object(self) -> None:
+        """The disturbance part's ``advance`` on the batch (regulation: the object stays)."""
+
+
+class IBVS3DTrackingVectorEnv(IBVS3DVectorEnv):
+    """:class:`IBVS3DVectorEnv` of :class:`~vsenvs.envs.ibvs3d_tracking.IBVS3DTrackingEnv`:
+    each copy's object at :func:`~vsenvs.envs.target_motion.human_like_motion` of its own
+    episode time, as its :class:`~vsenvs.envs.target_motion.ScriptedObjectMotion` plays it."""
+
+    TASK = IBVS3DTrackingEnv
+
+    def __init__(self, num_envs: int, **kwargs: Any) -> None:
+        super().__init__(num_envs, **kwargs)
+        self.time = np.zeros(self.num_envs)
+
+    def _load(self, i: int) -> None:
+        super()._load(i)
+        motion = self.copies[i].disturbance
+        assert isinstance(motion, ScriptedObjectMotion)
+        self.time[i] = motion._time
+
+    def _move_object(self) -> None:
+        env = self.copies[0]
+        motion = env.disturbance
+        assert isinstance(motion, ScriptedObjectMotion)
+        self.time += env.control_period  # accumulated as the part accumulates it
+        centre = env.target_features.mean(axis=0)
+        offsets = human_like_motion(self.time, centre, motion.amplitude, motion.speed)
+        points = np.broadcast_to(env.target_features, self.world_points.shape)
+        self.world_points = transform_points(env.T_goal @ offsets, points)

@@ -19,9 +19,13 @@ __all__ = ["ScriptedObjectMotion", "human_like_motion"]
 
 
 def human_like_motion(
-    t: float, centre: np.ndarray, amplitude: tuple[float, float] = (0.1, 0.35), speed: float = 1.0
+    t: float | np.ndarray,
+    centre: np.ndarray,
+    amplitude: tuple[float, float] = (0.1, 0.35),
+    speed: float = 1.0,
 ) -> np.ndarray:
-    """Object displacement ``M(t)`` (4x4, in the goal camera frame) of the tracking script.
+    """Object displacement ``M(t)`` (4x4, in the goal camera frame) of the tracking script;
+    ``(N, 4, 4)`` of the times ``t`` ``(N,)`` (the batched environments).
 
     After 002 §V-D: a slow translation (camera y, "up"), a fast return; the same towards the
     camera (z); then slow rotations about the camera y, x and z axes through ``centre`` (m),
@@ -30,13 +34,19 @@ def human_like_motion(
     pair returns to the start, so the offsets add exactly. The script ends at ``43/speed`` s.
     """
     a_t, a_r = amplitude
-    x = np.clip((t * speed - _STARTS) / _DURATIONS, 0.0, 1.0)
+    times = np.asarray(t, dtype=float)[..., None]
+    x = np.clip((times * speed - _STARTS) / _DURATIONS, 0.0, 1.0)
     phase = 0.5 * (1.0 - np.cos(np.pi * x))
     # Each offset sums its segments' terms: a column of _MOVES or _TURNS holds at most one +1
     # and one -1, so every product is exact and the sum does not depend on its order.
     translation, rotation = (phase * a_t) @ _MOVES, (phase * a_r) @ _TURNS
     R = exp_so3(rotation)
-    return pose(R, centre - R @ centre + translation)
+    if R.ndim == 2:
+        return pose(R, centre - R @ centre + translation)
+    M = np.tile(np.eye(4), (len(R), 1, 1))
+    M[:, :3, :3] = R
+    M[:, :3, 3] = centre - (R @ centre) + translation
+    return M
 
 
 #: ``motion_amplitude`` (m, rad): up to the 1 m scene and a half turn; ``motion_speed``: the
