@@ -1,9 +1,11 @@
 """``python -m benchmarks train --env ID --algo {sac,tqc,ppo} [--steps N] [--seed S | --seeds 0-4]
 [--ray ADDRESS] [--out DIR | --ship [--force]] [--keep {final,best}]``
 
-Trains one SB3 agent with rl-baselines3-zoo (``python -m rl_zoo3.train``: the hyperparameter
-file ``benchmarks/hyperparams/<algo>.yml``, ``--gym-packages vsenvs``, its EvalCallback with
-success rate, HER and sb3-contrib's TQC, a progress bar) and writes its run folder in
+Trains one SB3 agent with rl-baselines3-zoo (``python -m rl_zoo3.train``, through
+``benchmarks/_zoo.py``, which trains on an ID's native vector environment where the yml asks
+``n_envs > 1``, docs/vector.md: the hyperparameter file ``benchmarks/hyperparams/<algo>.yml``,
+``--gym-packages vsenvs``, its EvalCallback with success rate, HER and sb3-contrib's TQC, a
+progress bar) and writes its run folder in
 rl-baselines3-zoo's layout (benchmarks/agents.py): the zip (the final model, or with
 ``--keep best`` the EvalCallback's best by mean eval reward, as rl-zoo3 keeps it; MLP policy),
 rl_zoo3's ``config.yml`` and ``args.yml``, ``record.json`` (training env kwargs and wrappers,
@@ -134,11 +136,12 @@ def final_evaluation(
 
 
 def zoo_command(args: argparse.Namespace, steps: int, log_folder: Path) -> list[str]:
-    """The ``rl_zoo3.train`` command line of a training run of ``steps`` timesteps."""
+    """The ``rl_zoo3.train`` command line (through ``benchmarks/_zoo.py``) of a training run of
+    ``steps`` timesteps."""
     during = {**EVAL_KWARGS[args.env], **({"context": args.context} if args.context else {})}
     eval_kwargs = [f"{k}:{v!r}" for k, v in during.items()]
     command = [
-        sys.executable, "-m", "rl_zoo3.train",
+        sys.executable, "-m", "benchmarks._zoo",
         "--algo", args.algo,
         "--env", args.env,
         "--gym-packages", "vsenvs",
