@@ -54,6 +54,7 @@ nav:
   - Contexts: contexts.md
   - Examples: examples.md
   - Architecture: architecture.md
+  - "Vector envs and SB3": vector.md
   - Conventions: conventions.md
   - "Paper 000: PBVS": paper000.md
   - "Paper 001: cable robot": paper001.md

@@ -37,12 +37,15 @@ ACTION_SPACE = spaces.Box(-1.0, 1.0, (1,), np.float32)
 class Countdown(gym.Env):
     """Episodes of ``length`` steps, then terminated with reward ``TERMINAL``; every step's
     reward is its action; the observation is ``[t, x]`` (:func:`observation_space`), ``x``
-    starting uniform in [-1, 1] at reset."""
+    starting uniform in [-1, 1] at reset; its ``rgb_array`` frames show ``t``."""
 
-    metadata: dict[str, Any] = {"render_modes": []}
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"]}
 
-    def __init__(self, length: int = LENGTH, dict_obs: bool = False) -> None:
+    def __init__(
+        self, length: int = LENGTH, dict_obs: bool = False, render_mode: str | None = None
+    ) -> None:
         self.length = length
+        self.render_mode = render_mode
         self.dict_obs = dict_obs
         self.observation_space = observation_space(dict_obs)
         self.action_space = ACTION_SPACE
@@ -65,6 +68,10 @@ class Countdown(gym.Env):
             False,
             {"t": self.t, "is_success": terminated},
         )
+
+    def render(self) -> np.ndarray:
+        """A 2 x 2 frame whose pixels are the step count."""
+        return np.full((2, 2, 3), self.t, dtype=np.uint8)
 
     def _observation(self) -> Any:
         if self.dict_obs:
