@@ -5,17 +5,18 @@ When the hyperparameters ask for ``n_envs > 1`` and the ID's spec has a ``vector
 the environments are ``gym.make_vec(id, num_envs=n_envs, vectorization_mode=
 "vector_entry_point", **env_kwargs)`` in :class:`vsenvs.sb3_vec.SB3VecEnv`, with a
 ``VecMonitor`` for the episode statistics (``info_keywords`` as the yml's ``monitor_kwargs``);
-rl_zoo3's own VecEnv wrappers (``vec_env_wrapper``, ``VecNormalize``, frame stacking) follow as
-usual. Otherwise rl_zoo3's path: one ``gym.make`` per sub-environment, each in a ``Monitor``, in
-a ``DummyVecEnv``. A per-environment ``env_wrapper`` cannot wrap a batched environment: the
-yml must leave it out for such an ID (or ask ``n_envs: 1``), or training stops with an error
-saying so (docs/vector.md).
+the yml's per-environment ``env_wrapper`` (``FailurePenalty``, ``SuccessBonus``) is applied to
+each sub-environment's steps by the adapter, and rl_zoo3's own VecEnv wrappers
+(``vec_env_wrapper``, ``VecNormalize``, frame stacking) follow as usual. Otherwise rl_zoo3's
+path: one ``gym.make`` per sub-environment, each in a ``Monitor`` and the ``env_wrapper``, in
+a ``DummyVecEnv`` (docs/vector.md).
 """
 
 from __future__ import annotations
 
 import os
 import warnings
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -45,15 +46,11 @@ class VectorExperimentManager(ExperimentManager):
             raise ValueError(f"monitor_kwargs: VecMonitor takes info_keywords only, got {unknown}")
         keywords = tuple(self.monitor_kwargs.get("info_keywords", ()))
         if native:
-            if self.env_wrapper is not None:
-                raise ValueError(
-                    f"env_wrapper: {spec.id} trains on its vector_entry_point (n_envs={n_envs}), "
-                    "which a per-environment wrapper cannot wrap: drop env_wrapper or ask "
-                    "n_envs: 1"
-                )
             kwargs = self.eval_env_kwargs if eval_env else self.env_kwargs
             log_dir = None if eval_env or no_log else self.save_path
-            self.vec_env_class = _native(spec.id, n_envs, kwargs, log_dir, keywords)
+            self.vec_env_class = _native(
+                spec.id, n_envs, kwargs, log_dir, keywords, self.env_wrapper
+            )
         else:  # an evaluation env wrapped as the training one, for SB3's VecNormalize sync
             self.vec_env_class = _monitored(keywords)
         try:  # rl_zoo3's tail (vec_env_wrapper, VecNormalize, ...) wraps the env built here
@@ -68,9 +65,11 @@ def _native(
     kwargs: dict[str, Any],
     log_dir: str | None,
     info_keywords: tuple[str, ...],
+    env_wrapper: Callable[[gym.Env], gym.Env] | None,
 ) -> Any:
     """A stand-in for rl_zoo3's VecEnv class: ignores the per-environment factories it is
-    given and builds ``env_id``'s native vector environment in the adapter and a VecMonitor."""
+    given and builds ``env_id``'s native vector environment in the adapter (with the yml's
+    ``env_wrapper`` on each sub-environment) and a VecMonitor."""
 
     def build(env_fns: list[Any], **_: Any) -> VecEnv:
         if log_dir is not None:
@@ -78,7 +77,8 @@ def _native(
         env = gym.make_vec(
             env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", **kwargs
         )
-        return VecMonitor(SB3VecEnv(env), filename=log_dir, info_keywords=info_keywords)
+        adapter = SB3VecEnv(env, env_wrapper)
+        return VecMonitor(adapter, filename=log_dir, info_keywords=info_keywords)
 
     return build
 

@@ -16,9 +16,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
-from gymnasium.wrappers import TimeLimit
+from gymnasium.wrappers import RescaleAction, TimeLimit
 from stable_baselines3.common.vec_env import DummyVecEnv
 
+from vsenvs.agents import SuccessBonus
 from vsenvs.sb3_vec import SB3VecEnv, unbatch_info
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -28,15 +29,36 @@ LENGTHS, LIMIT = (3, 4, 5), 4
 IBVS = {"robot": "ideal", "sensor": "points", "max_episode_steps": 3}
 
 
-def countdowns(dict_obs: bool) -> list:
-    return [
-        lambda n=n: TimeLimit(countdown.Countdown(n, dict_obs), max_episode_steps=LIMIT)
-        for n in LENGTHS
-    ]
+class Doubled(gym.ObservationWrapper):
+    """Observations times 2 (the spaces are unbounded, so they stay) and a reset info of its
+    own: a wrapper that changes what the policy sees, for the adapter's ``wrapper``."""
+
+    def reset(self, **kwargs):
+        observation, info = super().reset(**kwargs)
+        return observation, {**info, "doubled": True}
+
+    def observation(self, observation):
+        if isinstance(observation, dict):
+            return {key: 2 * value for key, value in observation.items()}
+        return 2 * observation
 
 
-def adapter(fns: list, mode: AutoresetMode = AutoresetMode.SAME_STEP) -> SB3VecEnv:
-    return SB3VecEnv(SyncVectorEnv(fns, autoreset_mode=mode))
+def shaped(env: gym.Env) -> gym.Env:
+    """Per-environment wrappers as rl_zoo3's ``env_wrapper`` builds them: a reward term on
+    success and :class:`Doubled` observations."""
+    return SuccessBonus(Doubled(env), bonus=2.5)
+
+
+def countdowns(dict_obs: bool, wrapper=None) -> list:
+    def make(n: int) -> gym.Env:
+        env = TimeLimit(countdown.Countdown(n, dict_obs), max_episode_steps=LIMIT)
+        return wrapper(env) if wrapper else env
+
+    return [lambda n=n: make(n) for n in LENGTHS]
+
+
+def adapter(fns: list, mode: AutoresetMode = AutoresetMode.SAME_STEP, wrapper=None) -> SB3VecEnv:
+    return SB3VecEnv(SyncVectorEnv(fns, autoreset_mode=mode), wrapper)
 
 
 def assert_same(a, b) -> None:
@@ -66,10 +88,13 @@ def rollout(env, actions: np.ndarray) -> list:
 
 @pytest.mark.parametrize("mode", [AutoresetMode.SAME_STEP, AutoresetMode.DISABLED])
 @pytest.mark.parametrize("dict_obs", [False, True])
-def test_the_adapter_gives_what_dummyvecenv_gives_over_the_same_envs(mode, dict_obs):
+@pytest.mark.parametrize("wrapper", [None, shaped], ids=["bare", "wrapped"])
+def test_the_adapter_gives_what_dummyvecenv_gives_over_the_same_envs(mode, dict_obs, wrapper):
+    """Over the same sub-environments (with ``wrapper`` inside DummyVecEnv's and given to the
+    adapter), seeds and actions: the same observations, rewards, dones and infos."""
     actions = np.random.default_rng(0).uniform(-1, 1, (13, len(LENGTHS), 1)).astype(np.float32)
-    ours = rollout(adapter(countdowns(dict_obs), mode), actions)
-    theirs = rollout(DummyVecEnv(countdowns(dict_obs)), actions)
+    ours = rollout(adapter(countdowns(dict_obs), mode, wrapper), actions)
+    theirs = rollout(DummyVecEnv(countdowns(dict_obs, wrapper)), actions)
     dones = 0
     for (step, reset_infos), (reference, reference_resets) in zip(ours, theirs, strict=True):
         assert_same(reset_infos, reference_resets)
@@ -179,6 +204,24 @@ def test_attributes_methods_and_wrappers_reach_the_sub_environments():
         env.get_images()
 
 
+class EndsEveryStep(gym.Wrapper):
+    def step(self, action):
+        observation, reward, _, truncated, info = self.env.step(action)
+        return observation, reward, True, truncated, info
+
+
+def test_a_wrapper_must_keep_the_spaces_and_the_episode_ends():
+    with pytest.raises(ValueError, match="wrapper: a per-environment wrapper .* must keep"):
+        adapter(
+            countdowns(False), wrapper=lambda e: RescaleAction(e, np.float32(-2), np.float32(2))
+        )
+    env = adapter(countdowns(False), wrapper=EndsEveryStep)
+    env.reset()
+    with pytest.raises(RuntimeError, match=r"sub-environment 0's step from .* \(False, False\)"):
+        env.step(np.zeros((3, 1), dtype=np.float32))
+    assert adapter(countdowns(False), wrapper=shaped).env_is_wrapped(SuccessBonus) == [True] * 3
+
+
 def test_render_tiles_the_sub_environments_frames():
     fns = [lambda n=n: countdown.Countdown(n, render_mode="rgb_array") for n in LENGTHS]
     env = adapter(fns)
@@ -251,8 +294,10 @@ def zoo(tmp_path: Path, *extra: str) -> subprocess.CompletedProcess:
 
 def test_rl_zoo3_through_benchmarks_trains_on_a_vector_entry_point(tmp_path):
     """The native env in a VecMonitor (one ``monitor.csv``; rl_zoo3's path writes one per
-    env), its episodes of the known length, the EvalCallback's VecNormalize sync working."""
-    done = zoo(tmp_path)
+    env), its episodes of the known length with the yml's ``env_wrapper`` (a success bonus
+    of 100, above any Countdown return) on each, the EvalCallback's VecNormalize sync
+    working."""
+    done = zoo(tmp_path, "env_wrapper:", "  - vsenvs.agents.SuccessBonus:", "      bonus: 100.0")
     assert done.returncode == 0, done.stderr[-3000:]
     (run,) = (tmp_path / "logs" / "ppo").iterdir()
     assert [p.name for p in run.glob("*monitor.csv")] == ["monitor.csv"]
@@ -262,12 +307,15 @@ def test_rl_zoo3_through_benchmarks_trains_on_a_vector_entry_point(tmp_path):
     assert len(episodes) >= 256 // countdown.LENGTH - 2
     assert {int(e["l"]) for e in episodes} == {countdown.LENGTH}
     assert {e["is_success"] for e in episodes} == {"True"}
+    returns = [float(e["r"]) for e in episodes]  # 10 + 4 actions in [-1, 1] + the bonus
+    assert min(returns) >= 100 + countdown.TERMINAL - countdown.LENGTH
     assert np.load(run / "evaluations.npz")["successes"].all()
 
 
-def test_a_per_environment_wrapper_cannot_wrap_a_vector_entry_point(tmp_path):
-    done = zoo(tmp_path, "env_wrapper: gymnasium.wrappers.ClipAction")
+def test_a_wrapper_that_changes_the_spaces_cannot_wrap_a_vector_entry_point(tmp_path):
+    rescale = "  - gymnasium.wrappers.RescaleAction: {min_action: -2.0, max_action: 2.0}"
+    done = zoo(tmp_path, "env_wrapper:", rescale)
     assert done.returncode != 0
-    assert "ValueError: env_wrapper: countdown/Countdown-v1 trains on its vector_entry_point" in (
+    assert "ValueError: wrapper: a per-environment wrapper of a vector environment must" in (
         done.stderr
     )

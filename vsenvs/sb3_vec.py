@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import copy
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -114,6 +114,30 @@ def _names(modes: Sequence[AutoresetMode]) -> str:
     return " or ".join(mode.name for mode in modes)
 
 
+class _Replay(gym.Env):
+    """One sub-environment as a per-environment wrapper sees it: its ``step`` and ``reset``
+    give back what the vector environment returned for it (:attr:`next`)."""
+
+    def __init__(self, observation_space: gym.Space, action_space: gym.Space) -> None:
+        self.observation_space, self.action_space = observation_space, action_space
+        self.next: tuple = ()
+
+    def step(self, action: Any) -> tuple:
+        return self.next
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple:
+        return self.next
+
+
+def _write(batch: Any, index: int, value: Any) -> None:
+    """Put one sub-environment's observation ``value`` into the batch's row ``index``."""
+    if isinstance(batch, dict):
+        for key in batch:
+            _write(batch[key], index, value[key])
+    else:
+        batch[index] = value
+
+
 class SB3VecEnv(VecEnv):
     """An SB3 ``VecEnv`` over the Gymnasium vector environment ``env`` (module docstring).
 
@@ -121,14 +145,19 @@ class SB3VecEnv(VecEnv):
         env: a ``gymnasium.vector.VectorEnv`` whose ``metadata["autoreset_mode"]`` is
             ``SAME_STEP`` or ``DISABLED`` (``DISABLED`` needs ``reset`` to take
             ``options={"reset_mask": ...}``, as Gymnasium's own vector environments do).
+        wrapper: optional, ``gym.Env -> gym.Env`` (rl_zoo3's ``env_wrapper``): per-environment
+            wrappers applied to each sub-environment's steps and resets as the batch returns
+            them, as if they wrapped it; they must keep the observation and action spaces and
+            leave the episode ends alone (a batched environment ends its episodes itself).
 
     Rewards come as float32 and dones as ``terminated | truncated``, as SB3's ``DummyVecEnv``
-    gives them. Seeds set by ``seed()`` reach the sub-environments at the next ``reset()``
-    only, as in SB3. The sub-environments' attributes and methods are reached through the
-    vector environment's ``get_attr``, ``set_attr`` and ``call`` where it has them.
+    gives them; observations are copies. Seeds set by ``seed()`` reach the sub-environments at
+    the next ``reset()`` only, as in SB3. The sub-environments' attributes and methods are
+    reached through the vector environment's ``get_attr``, ``set_attr`` and ``call`` where it
+    has them.
     """
 
-    def __init__(self, env: VectorEnv) -> None:
+    def __init__(self, env: VectorEnv, wrapper: Callable[[gym.Env], gym.Env] | None = None):
         self.autoreset_mode = _autoreset_mode(env)
         self.env = env
         self._actions: np.ndarray | None = None
@@ -144,6 +173,17 @@ class SB3VecEnv(VecEnv):
             self.metadata = {"render_modes": ["human", "rgb_array"] if rgb else []}
             if self.render_mode is not None and not rgb:
                 self.metadata["render_modes"] = [self.render_mode]
+        self._replays = [_Replay(*spaces[1:]) for _ in range(self.num_envs)] if wrapper else []
+        self._wrapped = [wrapper(replay) for replay in self._replays] if wrapper else []
+        if self._wrapped and (
+            self._wrapped[0].observation_space != self.observation_space
+            or self._wrapped[0].action_space != self.action_space
+        ):
+            raise ValueError(
+                "wrapper: a per-environment wrapper of a vector environment must keep its "
+                f"observation and action spaces ({self.observation_space}, {self.action_space}),"
+                f" got {self._wrapped[0].observation_space}, {self._wrapped[0].action_space}"
+            )
 
     def reset(self) -> VecEnvObs:
         """Every sub-environment reset, with the seeds and options set since the last reset."""
@@ -155,10 +195,13 @@ class SB3VecEnv(VecEnv):
                 f"sub-environments, got {self._options}"
             )
         observations, info = self.env.reset(seed=seeds, options=options or None)
+        observations = copy.deepcopy(observations)
         self.reset_infos = [unbatch_info(info, i) for i in range(self.num_envs)]
         self._reset_seeds()
         self._reset_options()
-        return copy.deepcopy(observations)
+        if self._wrapped:
+            self._wrap_resets(observations, list(range(self.num_envs)))
+        return observations
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = actions
@@ -167,10 +210,13 @@ class SB3VecEnv(VecEnv):
         """One step of every sub-environment, those that finish reset in it (SB3's semantics)."""
         if self._actions is None:
             raise RuntimeError("step_wait called without step_async")
-        observations, rewards, terminated, truncated, info = self.env.step(self._actions)
-        self._actions = None
+        actions, self._actions = self._actions, None
+        observations, rewards, terminated, truncated, info = self.env.step(actions)
+        observations = copy.deepcopy(observations)
+        rewards = np.array(rewards, dtype=np.float32)
         dones = np.logical_or(terminated, truncated)
         finished = [int(i) for i in np.flatnonzero(dones)]
+        last: dict[int, Any] = {}  # the finished episodes' last observations
         if self.autoreset_mode is AutoresetMode.SAME_STEP:
             final = info.get("final_info", {})
             infos = [
@@ -178,22 +224,62 @@ class SB3VecEnv(VecEnv):
                 for i, done in enumerate(dones)
             ]
             for i in finished:
-                infos[i]["terminal_observation"] = copy.deepcopy(info["final_obs"][i])
+                last[i] = copy.deepcopy(info["final_obs"][i])
                 reset_info = unbatch_info(info, i)
                 self.reset_infos[i] = {k: v for k, v in reset_info.items() if k not in _FINAL}
         else:  # DISABLED: reset the finished ones here
             infos = [unbatch_info(info, i) for i in range(self.num_envs)]
             if finished:
-                last = list(gym.vector.utils.iterate(self.env.observation_space, observations))
-                for i in finished:
-                    infos[i]["terminal_observation"] = copy.deepcopy(last[i])
+                rows = list(gym.vector.utils.iterate(self.env.observation_space, observations))
+                last = {i: rows[i] for i in finished}
                 observations, reset_info = self.env.reset(options={"reset_mask": dones.copy()})
+                observations = copy.deepcopy(observations)
                 for i in finished:
                     self.reset_infos[i] = unbatch_info(reset_info, i)
+        if self._wrapped:
+            ends = (terminated, truncated)
+            self._wrap_steps(actions, observations, rewards, ends, infos, last)
+            self._wrap_resets(observations, finished)
         for i, info_i in enumerate(infos):
+            if dones[i]:
+                info_i["terminal_observation"] = last[i]
             info_i["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-        rewards = np.asarray(rewards, dtype=np.float32)
-        return copy.deepcopy(observations), rewards, dones, infos
+        return observations, rewards, dones, infos
+
+    def _wrap_steps(
+        self,
+        actions: np.ndarray,
+        observations: Any,
+        rewards: np.ndarray,
+        ends: tuple[np.ndarray, np.ndarray],
+        infos: list[dict[str, Any]],
+        last: dict[int, Any],
+    ) -> None:
+        """The step of every sub-environment through its wrappers (in place): the wrappers see
+        a finished episode's last observation, as they would around it."""
+        rows = list(gym.vector.utils.iterate(self.observation_space, observations))
+        for i, (replay, wrapped) in enumerate(zip(self._replays, self._wrapped, strict=True)):
+            end = (bool(ends[0][i]), bool(ends[1][i]))
+            replay.next = (last.get(i, rows[i]), float(rewards[i]), *end, infos[i])
+            observation, rewards[i], *wrapped_end, infos[i] = wrapped.step(actions[i])
+            if tuple(wrapped_end) != end:
+                raise RuntimeError(
+                    f"wrapper: changed the end of sub-environment {i}'s step from (terminated, "
+                    f"truncated) = {end} to {tuple(wrapped_end)}: a batched environment ends "
+                    "its episodes itself"
+                )
+            if i in last:
+                last[i] = observation
+            else:
+                _write(observations, i, observation)
+
+    def _wrap_resets(self, observations: Any, indices: list[int]) -> None:
+        """The resets of the sub-environments ``indices`` through their wrappers (in place)."""
+        rows = list(gym.vector.utils.iterate(self.observation_space, observations))
+        for i in indices:
+            self._replays[i].next = (rows[i], self.reset_infos[i])
+            observation, self.reset_infos[i] = self._wrapped[i].reset()
+            _write(observations, i, observation)
 
     def close(self) -> None:
         self.env.close()
@@ -238,19 +324,24 @@ class SB3VecEnv(VecEnv):
     def env_is_wrapped(
         self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
     ) -> list[bool]:
-        """Whether the sub-environments ``indices`` are wrapped in ``wrapper_class``: those of a
-        vector environment with ``envs`` (SyncVectorEnv) are looked at; a natively batched one
-        has no Gymnasium sub-environments, hence no wrappers."""
+        """Whether the sub-environments ``indices`` are wrapped in ``wrapper_class``: by this
+        adapter's ``wrapper``, or inside a vector environment with ``envs`` (SyncVectorEnv); a
+        natively batched one has no Gymnasium sub-environments, hence no wrappers of its own."""
+        chosen = list(self._get_indices(indices))
+        own = [
+            bool(self._wrapped) and env_util.is_wrapped(self._wrapped[i], wrapper_class)
+            for i in chosen
+        ]
+        if all(own):
+            return own
         base = self.env.unwrapped
         if isinstance(base, AsyncVectorEnv):
             raise TypeError(
                 "env_is_wrapped: AsyncVectorEnv's sub-environments live in other processes"
             )
         envs = getattr(base, "envs", None)
-        return [
-            envs is not None and env_util.is_wrapped(envs[i], wrapper_class)
-            for i in self._get_indices(indices)
-        ]
+        inner = [envs is not None and env_util.is_wrapped(envs[i], wrapper_class) for i in chosen]
+        return [a or b for a, b in zip(own, inner, strict=True)]
 
     def _vector_method(self, method: str) -> Any:
         """The vector environment's ``method`` (get_attr, set_attr, call) that reaches its
