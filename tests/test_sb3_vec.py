@@ -187,6 +187,25 @@ def test_unsupported_autoreset_modes_and_non_vector_envs_are_refused():
         SB3VecEnv(countdowns(False)[0]())
 
 
+class WithoutFinalObs(countdown.BatchedCountdown):
+    """Says SAME_STEP, but leaves the finished episodes' last observations out."""
+
+    def step(self, actions):
+        observations, rewards, terminated, truncated, info = super().step(actions)
+        return observations, rewards, terminated, truncated, {}
+
+
+def test_a_same_step_env_without_its_final_observations_is_an_error():
+    env = SB3VecEnv(WithoutFinalObs(2))
+    env.reset()
+    for _ in range(countdown.LENGTH - 1):
+        env.step(np.zeros((2, 1), dtype=np.float32))
+    with pytest.raises(
+        KeyError, match=r"final_obs: WithoutFinalObs ended sub-environments \[0, 1\]"
+    ):
+        env.step(np.zeros((2, 1), dtype=np.float32))
+
+
 def test_attributes_methods_and_wrappers_reach_the_sub_environments():
     env = adapter(countdowns(False))
     assert env.get_attr("length") == list(LENGTHS) and env.get_attr("length", [2]) == [5]

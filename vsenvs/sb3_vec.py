@@ -22,7 +22,8 @@ in ``metadata["autoreset_mode"]``:
   vector_kwargs={"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP})``).
 
 Gymnasium's infos are one dict of arrays with a boolean mask ``"_key"`` per key; SB3's are one
-dict per sub-environment, holding the keys its mask sets.
+dict per sub-environment, holding the keys its mask sets. Per-environment wrappers (rl_zoo3's
+``env_wrapper``) apply to a batched environment through the adapter's ``wrapper`` argument.
 """
 
 from __future__ import annotations
@@ -168,11 +169,9 @@ class SB3VecEnv(VecEnv):
             with warnings.catch_warnings():
                 warnings.filterwarnings("ignore", "The `render_mode` attribute")
                 super().__init__(*spaces)
-            self.render_mode = env.render_mode
-            rgb = self.render_mode == "rgb_array"  # SB3 shows "human" from rgb_array frames
-            self.metadata = {"render_modes": ["human", "rgb_array"] if rgb else []}
-            if self.render_mode is not None and not rgb:
-                self.metadata["render_modes"] = [self.render_mode]
+            self.render_mode = env.render_mode  # SB3 shows "human" from rgb_array frames
+            shown = {None: [], "rgb_array": ["human", "rgb_array"]}
+            self.metadata = {"render_modes": shown.get(self.render_mode, [self.render_mode])}
         self._replays = [_Replay(*spaces[1:]) for _ in range(self.num_envs)] if wrapper else []
         self._wrapped = [wrapper(replay) for replay in self._replays] if wrapper else []
         if self._wrapped and (
@@ -218,6 +217,11 @@ class SB3VecEnv(VecEnv):
         finished = [int(i) for i in np.flatnonzero(dones)]
         last: dict[int, Any] = {}  # the finished episodes' last observations
         if self.autoreset_mode is AutoresetMode.SAME_STEP:
+            if finished and "final_obs" not in info:
+                raise KeyError(
+                    f"final_obs: {type(self.env).__name__} ended sub-environments {finished} in "
+                    "SAME_STEP mode without their last observations in info['final_obs']"
+                )
             final = info.get("final_info", {})
             infos = [
                 unbatch_info(final, i) if done else unbatch_info(info, i)
