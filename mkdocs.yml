@@ -52,9 +52,9 @@ nav:
   - Home: README.md
   - Environments: environments.md
   - Contexts: contexts.md
-  - Batched vector envs: vector.md
   - Examples: examples.md
   - Architecture: architecture.md
+  - "Vector envs and SB3": vector.md
   - Conventions: conventions.md
   - "Paper 000: PBVS": paper000.md
   - "Paper 001: cable robot": paper001.md
