@@ -222,39 +222,3 @@ def test_batched_geometry_is_the_per_pose_geometry() -> None:
     np.testing.assert_allclose(inverse(poses), [inverse(T) for T in poses], rtol=0, atol=0)
     with pytest.raises(ValueError, match=r"\(N, 6\)"):
         exp_se3(np.zeros((2, 5)))
-
-
-@pytest.mark.parametrize("near_goal", [False, True])
-@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
-def test_the_training_reward_terms_pay_a_batch_as_they_pay_each_copy(
-    mode: AutoresetMode, near_goal: bool
-) -> None:
-    """FailurePenalty and SuccessBonus in their vector form on a batch against the wrappers on
-    each single environment (the recipe of benchmarks/hyperparams/ppo.yml)."""
-    agents = pytest.importorskip("vsenvs.agents")
-    kwargs = {**REALISM, "dropout": 0.3, "max_lost_frames": 0, "max_episode_steps": 25}
-    if near_goal:  # a start 0.5 mm from the goal: success (and the bonus) at each first step
-        kwargs.update(initial_rotation_deg=0.0, initial_axis=(0, 0, 1))
-        kwargs.update(initial_translation=(0.0, 0.0, 5e-4), dropout=0.0)
-    batched, _ = pair(4, mode, **kwargs)
-    batched = agents.SuccessBonus.vector(agents.FailurePenalty.vector(batched, penalty=5.0))
-    reference = gym.make_vec(
-        ID,
-        4,
-        vectorization_mode="sync",
-        vector_kwargs={"autoreset_mode": mode},
-        wrappers=[lambda env: agents.SuccessBonus(agents.FailurePenalty(env, penalty=5.0))],
-        **kwargs,
-    )
-    batched.reset(seed=1)
-    reference.reset(seed=1)
-    rng, paid = np.random.default_rng(2), {"penalty": 0, "bonus": 0}
-    for t in range(80):
-        actions = rng.uniform(-1, 1, (4, 6)) * (0.0 if near_goal else 0.2)
-        step, expected = batched.step(actions), reference.step(actions)
-        np.testing.assert_allclose(step[1], expected[1], rtol=0, atol=ATOL, err_msg=f"step {t}")
-        paid["penalty"] += int((expected[1] < -4).sum())
-        paid["bonus"] += int((expected[1] > 0).sum())
-    assert paid["bonus" if near_goal else "penalty"] > 0  # success, or lost frames
-    with pytest.raises(ValueError, match="penalty"):
-        agents.FailurePenalty.vector(batched, penalty=-1.0)

@@ -5,8 +5,7 @@ does not import this module.
 
 - :class:`ScaledPPOPolicy`, :class:`ScaledSACPolicy`, :class:`ScaledTQCPolicy`: SB3's MLP
   policies on :class:`ScaledObservation` features, so that a saved zip is the whole policy.
-- :class:`FailurePenalty`, :class:`SuccessBonus`: training-only reward terms (and their vector form,
-  :class:`VectorRewardTerm`, for the batched environments of docs/vector.md).
+- :class:`FailurePenalty`, :class:`SuccessBonus`: training-only reward terms.
 - A folder of agents in rl-baselines3-zoo's layout (:func:`model_path`), with a manifest
   (:data:`MANIFEST`: the SHA-256 of every file) that is checked before a file is read; the
   shipped agents' folder is :data:`MODELS` (``python -m benchmarks models --path``).
@@ -33,7 +32,6 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 
 try:
     import torch as th
@@ -65,7 +63,6 @@ __all__ = [
     "ScaledSACPolicy",
     "ScaledTQCPolicy",
     "SuccessBonus",
-    "VectorRewardTerm",
     "algorithm_class",
     "load_shipped",
     "load_zip",
@@ -87,36 +84,7 @@ MANIFEST = "manifest.json"
 MODELS = Path(__file__).resolve().parent.parent / "benchmarks" / "models"
 
 
-class _RewardTerm(gym.Wrapper):
-    """Training only: ``amount`` added to the reward of each step whose outcome
-    (``terminated``, ``info["is_success"]``) :meth:`applies`; :meth:`vector` is the same term
-    on a vector environment (the batched ones of docs/vector.md)."""
-
-    amount: float
-
-    @staticmethod
-    def applies(terminated: Any, success: Any) -> Any:
-        """Whether the term is paid (bools, or arrays of them over a batch)."""
-        raise NotImplementedError  # each term says when
-
-    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        observation, reward, terminated, truncated, info = self.env.step(action)
-        if self.applies(terminated, info["is_success"]):
-            reward = float(reward) + self.amount
-        return observation, float(reward), terminated, truncated, info
-
-    @classmethod
-    def vector(cls, env: gym.vector.VectorEnv, **kwargs: Any) -> VectorRewardTerm:
-        """This term (``kwargs`` as the class takes them) on every copy of ``env``."""
-        return VectorRewardTerm(env, cls.applies, cls.amount_of(**kwargs))
-
-    @staticmethod
-    def amount_of(**kwargs: Any) -> float:
-        """The signed amount of the term the class's kwargs give (validated)."""
-        raise NotImplementedError  # each term validates its kwarg
-
-
-class FailurePenalty(_RewardTerm):
+class FailurePenalty(gym.Wrapper):
     """Training only: subtract ``penalty`` from the reward of a step that ends in failure.
 
     Every vsenvs reward is a negative error, so an episode that ends early by failure
@@ -127,19 +95,16 @@ class FailurePenalty(_RewardTerm):
 
     def __init__(self, env: gym.Env, penalty: float = 10.0) -> None:
         super().__init__(env)
-        self.amount = self.amount_of(penalty)
-        self.penalty = -self.amount
+        self.penalty = validate.real("penalty", penalty, low=0.0)
 
-    @staticmethod
-    def applies(terminated: Any, success: Any) -> Any:
-        return terminated & ~np.asarray(success, dtype=bool)
-
-    @staticmethod
-    def amount_of(penalty: float = 10.0) -> float:  # type: ignore[override]
-        return -validate.real("penalty", penalty, low=0.0)
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        if terminated and not info["is_success"]:
+            reward = float(reward) - self.penalty
+        return observation, float(reward), terminated, truncated, info
 
 
-class SuccessBonus(_RewardTerm):
+class SuccessBonus(gym.Wrapper):
     """Training only: add ``bonus`` to the reward of a step that ends within tolerance.
 
     Near the goal a negative-error reward barely separates "just outside the tolerance" from
@@ -151,45 +116,13 @@ class SuccessBonus(_RewardTerm):
 
     def __init__(self, env: gym.Env, bonus: float = 1.0) -> None:
         super().__init__(env)
-        self.bonus = self.amount = self.amount_of(bonus)
+        self.bonus = validate.real("bonus", bonus, low=0.0)
 
-    @staticmethod
-    def applies(terminated: Any, success: Any) -> Any:
-        del terminated
-        return np.asarray(success, dtype=bool)
-
-    @staticmethod
-    def amount_of(bonus: float = 1.0) -> float:  # type: ignore[override]
-        return validate.real("bonus", bonus, low=0.0)
-
-
-class VectorRewardTerm(gym.vector.VectorWrapper):
-    """A :class:`_RewardTerm` on each copy of a vector environment, paid as the term pays a
-    single environment: only on steps of an episode (not on the step that autoresets a copy
-    in ``NEXT_STEP`` mode, where the reward is 0), judged on the info of the step that ended
-    it (``info["final_info"]`` in ``SAME_STEP`` mode)."""
-
-    def __init__(self, env: gym.vector.VectorEnv, applies: Any, amount: float) -> None:
-        super().__init__(env)
-        self.applies, self.amount = applies, float(amount)
-        self._resetting = np.zeros(self.num_envs, dtype=bool)
-
-    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
-        self._resetting = np.zeros(self.num_envs, dtype=bool)
-        return self.env.reset(**kwargs)
-
-    def step(self, actions: Any) -> tuple[Any, Any, Any, Any, dict[str, Any]]:
-        observation, reward, terminated, truncated, info = self.env.step(actions)
-        success = np.where(info["_is_success"], info["is_success"], False)
-        final = info.get("final_info")
-        if final is not None:  # SAME_STEP: the ended copies' own last info
-            ended = info["_final_info"] & final["_is_success"]
-            success = np.where(ended, final["is_success"], success)
-        paid = self.applies(terminated, success) & ~self._resetting
-        if self.metadata.get("autoreset_mode") == gym.vector.AutoresetMode.NEXT_STEP:
-            self._resetting = terminated | truncated
-        reward = np.where(paid, np.asarray(reward, dtype=float) + self.amount, reward)
-        return observation, reward, terminated, truncated, info
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        if info["is_success"]:
+            reward = float(reward) + self.bonus
+        return observation, float(reward), terminated, truncated, info
 
 
 class ScaledObservation(BaseFeaturesExtractor):
