@@ -20,8 +20,8 @@ from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
-from gymnasium.vector import AutoresetMode
 import rl_zoo3.train
+from gymnasium.vector import AutoresetMode
 from rl_zoo3.exp_manager import ExperimentManager
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor
 

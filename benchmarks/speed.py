@@ -11,9 +11,12 @@ medians of ``--repeats`` timed blocks, beside ratios measured in the same run:
 * for the training configurations, SB3 PPO's training steps/s on the env (2 envs, MLP) over
   PPO's on a trivial env with the same spaces (the learner's own cost).
 
-Then ``gym.make_vec`` (sync: N copies stepped in one process) of the training configurations,
-N = 1, 8 and 64. Then the time split of ``vsenvs/PBVSArm-v1``'s step in closed loop against
-its floors (:mod:`benchmarks.split`).
+Then ``gym.make_vec`` of the training configurations at N = 1, 16, 64 and 256
+(``--vector-sizes``): sync (N copies stepped one after another in one process) and, where the
+ID has one, the native batch (``vector_entry_point``, docs/vector.md); and SB3 PPO with 16
+copies on the batch, on a trivial batch with its spaces and on a DummyVecEnv of single envs.
+Then the time split of ``vsenvs/PBVSArm-v1``'s step in closed loop against its floors
+(:mod:`benchmarks.split`).
 
 Last, the issue's targets, each with the value measured here and "met" or the shortfall, and
 for a short one where its time goes.
@@ -38,7 +41,7 @@ import vsenvs  # noqa: F401  (registers the IDs)
 from benchmarks import command_parser, integer_at_least, positive_number
 from benchmarks._files import write_text
 from benchmarks._provenance import provenance
-from benchmarks.learner import TrivialEnv, ppo_rate
+from benchmarks.learner import TrivialEnv, TrivialVectorEnv, ppo_rate, ppo_vector_rate
 from benchmarks.split import SENSORS, floor_table, measure, parts, raw_physics, split_table
 from vsenvs.catalog import DECLARATIONS
 from vsenvs.sensors import devices
@@ -102,6 +105,52 @@ def vector_rates(
     rate = _median_rate(block, repeats)
     venv.close()
     return rate
+
+
+#: PPO's ``n_envs`` on the vector envs (the batch, a trivial batch, a DummyVecEnv of singles).
+PPO_ENVS = 16
+
+
+def ppo_vector_row(env_id: str, kwargs: dict, steps: int) -> dict[str, float] | None:
+    """PPO's training steps/s with :data:`PPO_ENVS` copies: on the native batch, on a trivial
+    batch with its spaces, and on a DummyVecEnv of single envs; None without a batch."""
+
+    def batch() -> gym.vector.VectorEnv:
+        return gym.make_vec(
+            env_id,
+            num_envs=PPO_ENVS,
+            vectorization_mode=BATCHED,
+            autoreset_mode=gym.vector.AutoresetMode.SAME_STEP,
+            **kwargs,
+        )
+
+    try:
+        like = batch()
+    except (gym.error.Error, ValueError):
+        return None
+    episode = gym.spec(env_id).max_episode_steps or 1000
+    runs = {
+        "batched": ppo_vector_rate(batch, steps),
+        "trivial": ppo_vector_rate(lambda: TrivialVectorEnv(like, episode), steps),
+        "singles": ppo_rate(lambda: gym.make(env_id, **kwargs), steps, n_envs=PPO_ENVS),
+    }
+    return {name: run["steps"] / run["seconds"] for name, run in runs.items()}
+
+
+def ppo_vector_table(rows: dict) -> list[str]:
+    """PPO's steps/s on each batch beside a trivial batch and the single envs."""
+    lines = [
+        "| environment (sensor) | PPO on the batch | on a trivial batch | batch / trivial "
+        "| on single envs (DummyVecEnv) | batch / single envs |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for key, r in rows.items():
+        lines.append(
+            f"| {_row_label(key[0], dict(key[1]))} | {r['batched']:.0f} | {r['trivial']:.0f} "
+            f"| {r['batched'] / r['trivial']:.2f} | {r['singles']:.0f} "
+            f"| {r['batched'] / r['singles']:.2f} |"
+        )
+    return lines
 
 
 def vector_table(rates: dict) -> list[str]:
@@ -200,7 +249,7 @@ def env_table(rows: dict) -> list[str]:
 
 
 def target_table(
-    rows: dict, split: dict, step_rtf: float, period: float, vector: dict
+    rows: dict, split: dict, step_rtf: float, period: float, vector: dict, ppo_vector: dict
 ) -> list[str]:
     """The issue's targets against the values measured in this run, each short one with the
     measured reason (where the time goes)."""
@@ -277,6 +326,12 @@ def target_table(
         ratio = 1.0 if batched is None else batched / sync
         why = "no native batch (docs/vector.md): copies are stepped one at a time"
         checks.append((f"{label}, batched / sync at N = {n}", ratio, 10.0, True, "x", why))
+    for key, r in ppo_vector.items():
+        label = _row_label(key[0], dict(key[1]))
+        own, total = 1e3 / r["trivial"], 1e3 / r["batched"]
+        why = f"PPO's own {own:.3f} ms per step; the batch adds {total - own:.3f} ms"
+        ratio = r["batched"] / r["trivial"]
+        checks.append((f"PPO on {label}'s batch / on a trivial batch", ratio, 0.8, True, "x", why))
     for label, r in (("PBVS", pbvs), ("cable", cable), ("IBVS3D", ibvs)):
         if "ppo_steps_per_s" in r:
             ratio = r["ppo_steps_per_s"] / r["ppo_trivial_steps_per_s"]
@@ -345,6 +400,11 @@ def main(argv: list[str]) -> int:
         steps = max(args.steps * 4 // n, 4)
         rate = vector_rates(env_id, kwargs, n, mode, steps, args.repeats)
         vector[((env_id, tuple(kwargs.items())), mode, n)] = rate
+    ppo_vector = {}
+    for env_id, kwargs in tqdm(trained if args.ppo_steps else [], desc="PPO on batches"):
+        row = ppo_vector_row(env_id, kwargs, args.ppo_steps)
+        if row is not None:
+            ppo_vector[(env_id, tuple(kwargs.items()))] = row
     split = {}
     for sensor, size in tqdm(SENSORS, desc="PBVS split"):
         steps = args.split_steps if sensor == "keypoints" else max(args.split_steps // 10, 10)
@@ -359,6 +419,10 @@ def main(argv: list[str]) -> int:
         "",
         *vector_table(vector),
         "",
+        f"## PPO on the batched envs (`n_envs` = {PPO_ENVS}; training steps/s)",
+        "",
+        *(ppo_vector_table(ppo_vector) if ppo_vector else ["(not run: `--ppo-steps 0`)"]),
+        "",
         "## PBVSArm-v1 time split (MFPT-1, PBVSMFPT eta = 0.5 in the loop)",
         "",
         *split_table(split),
@@ -370,7 +434,7 @@ def main(argv: list[str]) -> int:
         "",
         "## Targets (issue 14)",
         "",
-        *target_table(rows, split, step_rtf, split[SENSORS[0]]["period"], vector),
+        *target_table(rows, split, step_rtf, split[SENSORS[0]]["period"], vector, ppo_vector),
         "",
         "```json",
         json.dumps(provenance(), indent=1),

@@ -3,7 +3,8 @@
 The reference is Gymnasium's own ``SyncVectorEnv`` over ``gym.make``'s single environments
 with the same seeds and kwargs: a batch must give the same observations, rewards, flags and
 ``info`` (integers and booleans equal, floats within 1e-12: the batch's array kernels may
-round differently from the single path's scalar ones), with latency, dropout, noise and
+round differently from the single path's scalar ones; float32 observations within one float32
+step, to which values that close may round), with latency, dropout, noise and
 contexts on, under both autoreset modes, through resets, time limits and partial resets.
 """
 
@@ -72,8 +73,11 @@ def assert_same(batched: Any, reference: Any, where: str = "") -> None:
             assert (x is None) == (y is None), where
             if y is not None:
                 assert_same(x, y, where)
-    elif b.dtype.kind == "f":
+    elif b.dtype == np.float64:
         np.testing.assert_allclose(a, b, rtol=0, atol=ATOL, err_msg=where)
+    elif b.dtype.kind == "f":  # values within ATOL may round to neighbouring float32s
+        ulp = np.spacing(np.abs(b))
+        assert np.all(np.abs(a - b) <= ulp + ATOL), (where, a, b)
     else:
         np.testing.assert_array_equal(a, b, err_msg=where)
 
@@ -222,3 +226,54 @@ def test_batched_geometry_is_the_per_pose_geometry() -> None:
     np.testing.assert_allclose(inverse(poses), [inverse(T) for T in poses], rtol=0, atol=0)
     with pytest.raises(ValueError, match=r"\(N, 6\)"):
         exp_se3(np.zeros((2, 5)))
+
+
+@pytest.mark.parametrize("near_goal", [False, True])
+def test_sb3_trains_on_the_batch_as_on_single_environments(near_goal: bool) -> None:
+    """The path of ``benchmarks train`` on a vector entry point (benchmarks/_zoo.py): the batch
+    in SAME_STEP through SB3VecEnv with the yml's reward terms on each copy, against SB3's
+    DummyVecEnv over the wrapped single environments (observations, rewards, dones and the
+    terminal observations and truncation flags SB3 bootstraps from)."""
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from vsenvs.agents import FailurePenalty, SuccessBonus
+    from vsenvs.sb3_vec import SB3VecEnv
+
+    kwargs = {**REALISM, "dropout": 0.3, "max_lost_frames": 0}
+    if near_goal:  # a start 0.5 mm from the goal: success (and the bonus) at each first step
+        kwargs.update(initial_rotation_deg=0.0, initial_axis=(0, 0, 1))
+        kwargs.update(initial_translation=(0.0, 0.0, 5e-4), dropout=0.0)
+
+    def wrap(env: gym.Env) -> gym.Env:
+        return SuccessBonus(FailurePenalty(env, penalty=5.0), bonus=1.0)
+
+    batched = SB3VecEnv(
+        gym.make_vec(
+            ID,
+            4,
+            vectorization_mode="vector_entry_point",
+            autoreset_mode=AutoresetMode.SAME_STEP,
+            max_episode_steps=25,
+            **kwargs,
+        ),
+        wrap,
+    )
+    reference = DummyVecEnv(
+        [lambda: wrap(gym.make(ID, max_episode_steps=25, **kwargs)) for _ in range(4)]
+    )
+    batched.seed(3)
+    reference.seed(3)
+    assert_same(batched.reset(), reference.reset())
+    rng, paid, truncations = np.random.default_rng(2), 0, 0
+    for t in range(60):
+        actions = rng.uniform(-1, 1, (4, 6)) * (0.0 if near_goal else 0.2)
+        (obs, reward, done, infos), expected = batched.step(actions), reference.step(actions)
+        assert_same((obs, reward, done), expected[:3], f"step {t}")
+        for info, want in zip(infos, expected[3], strict=True):
+            assert info.get("TimeLimit.truncated") == want.get("TimeLimit.truncated")
+            if "terminal_observation" in want:
+                assert_same(info["terminal_observation"], want["terminal_observation"])
+            truncations += bool(want.get("TimeLimit.truncated"))
+        paid += int((expected[1] > 0).sum() if near_goal else (expected[1] < -4).sum())
+    assert paid > 0  # the bonus at success, or the penalty at a failure (lost frames)
