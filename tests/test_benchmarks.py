@@ -221,3 +221,13 @@ def test_speed_reports_every_row_the_split_against_its_floors_and_each_target(tm
     assert "its floor (ms)" in out
     assert "N = 1 |" in out and "N = 4 |" in out
     assert "| IBVS3D-v1 (ideal, points) | batched (x sync) |" in out
+
+
+def test_speed_times_ppo_on_a_batch_beside_a_trivial_batch_and_single_envs():
+    """The PPO rates of ``speed`` for an ID with a native batch; None for one without."""
+    from benchmarks import speed
+
+    row = speed.ppo_vector_row("vsenvs/IBVS3D-v1", {"robot": "ideal", "sensor": "points"}, 64)
+    assert row is not None and set(row) == {"batched", "trivial", "singles"}
+    assert all(rate > 0 for rate in row.values())
+    assert speed.ppo_vector_row("vsenvs/CableRobot-v1", {"sensor": "position"}, 64) is None
