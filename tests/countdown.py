@@ -86,8 +86,14 @@ class BatchedCountdown(VectorEnv):
     metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.SAME_STEP}
 
     def __init__(
-        self, num_envs: int, length: int = LENGTH, max_episode_steps: int = MAX_EPISODE_STEPS
+        self,
+        num_envs: int,
+        length: int = LENGTH,
+        max_episode_steps: int = MAX_EPISODE_STEPS,
+        autoreset_mode: AutoresetMode = AutoresetMode.SAME_STEP,
     ) -> None:
+        if AutoresetMode(autoreset_mode) is not AutoresetMode.SAME_STEP:  # the vsenvs convention
+            raise ValueError(f"BatchedCountdown resets in SAME_STEP only, got {autoreset_mode}")
         self.num_envs, self.length, self.max_episode_steps = num_envs, length, max_episode_steps
         self.single_observation_space = observation_space(False)
         self.single_action_space = ACTION_SPACE

@@ -20,7 +20,7 @@ from gymnasium.wrappers import RescaleAction, TimeLimit
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from vsenvs.agents import SuccessBonus
-from vsenvs.sb3_vec import SB3VecEnv, unbatch_info
+from vsenvs.sb3_vec import SB3VecEnv, unbatch_info, unbatch_infos
 
 ROOT = Path(__file__).resolve().parent.parent
 #: Episode lengths of the three sub-environments under a time limit of 4 steps: the first ends
@@ -290,6 +290,7 @@ def test_unbatch_info_keeps_the_keys_each_mask_sets():
     }
     assert unbatch_info(info, 0) == {"a": 1, "nested": {}, "unmasked": 5}
     assert unbatch_info(info, 1) == {"nested": {"b": 4.0}, "unmasked": 6}
+    assert unbatch_infos(info, 2) == [unbatch_info(info, 0), unbatch_info(info, 1)]
 
 
 def zoo(tmp_path: Path, *extra: str) -> subprocess.CompletedProcess:

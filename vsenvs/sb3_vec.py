@@ -53,7 +53,7 @@ except ModuleNotFoundError as error:
         name=error.name,
     ) from error
 
-__all__ = ["SUPPORTED_MODES", "SB3VecEnv", "unbatch_info"]
+__all__ = ["SUPPORTED_MODES", "SB3VecEnv", "unbatch_info", "unbatch_infos"]
 
 #: The autoreset modes :class:`SB3VecEnv` reads (module docstring).
 SUPPORTED_MODES = (AutoresetMode.SAME_STEP, AutoresetMode.DISABLED)
@@ -73,6 +73,20 @@ def unbatch_info(info: dict[str, Any], index: int) -> dict[str, Any]:
         if mask is not None and not mask[index]:
             continue
         own[key] = unbatch_info(value, index) if isinstance(value, dict) else value[index]
+    return own
+
+
+def unbatch_infos(info: dict[str, Any], num: int) -> list[dict[str, Any]]:
+    """``[unbatch_info(info, i) for i in range(num)]``, each array split once rather than
+    indexed once per sub-environment (the adapter's every step)."""
+    own: list[dict[str, Any]] = [{} for _ in range(num)]
+    for key, value in info.items():
+        if key.startswith("_") and key[1:] in info:
+            continue  # a mask
+        rows = unbatch_infos(value, num) if isinstance(value, dict) else list(value)
+        mask = info.get(f"_{key}")
+        for i in range(num) if mask is None else np.flatnonzero(mask).tolist():
+            own[i][key] = rows[i]
     return own
 
 
@@ -195,7 +209,7 @@ class SB3VecEnv(VecEnv):
             )
         observations, info = self.env.reset(seed=seeds, options=options or None)
         observations = copy.deepcopy(observations)
-        self.reset_infos = [unbatch_info(info, i) for i in range(self.num_envs)]
+        self.reset_infos = unbatch_infos(info, self.num_envs)
         self._reset_seeds()
         self._reset_options()
         if self._wrapped:
@@ -222,17 +236,15 @@ class SB3VecEnv(VecEnv):
                     f"final_obs: {type(self.env).__name__} ended sub-environments {finished} in "
                     "SAME_STEP mode without their last observations in info['final_obs']"
                 )
-            final = info.get("final_info", {})
-            infos = [
-                unbatch_info(final, i) if done else unbatch_info(info, i)
-                for i, done in enumerate(dones)
-            ]
+            infos = unbatch_infos(info, self.num_envs)
+            for i in finished:  # the finished episodes' last step, not the reset
+                infos[i] = unbatch_info(info.get("final_info", {}), i)
             for i in finished:
                 last[i] = copy.deepcopy(info["final_obs"][i])
                 reset_info = unbatch_info(info, i)
                 self.reset_infos[i] = {k: v for k, v in reset_info.items() if k not in _FINAL}
         else:  # DISABLED: reset the finished ones here
-            infos = [unbatch_info(info, i) for i in range(self.num_envs)]
+            infos = unbatch_infos(info, self.num_envs)
             if finished:
                 rows = list(gym.vector.utils.iterate(self.env.observation_space, observations))
                 last = {i: rows[i] for i in finished}
