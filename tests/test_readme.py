@@ -54,7 +54,7 @@ def test_every_generated_result_block_is_its_source(tmp_path):
     change to one fails here."""
     from benchmarks import results
 
-    stale = [p.name for p in results.documents() if results.render(p.read_text()) != p.read_text()]
+    stale = [p.name for p in results.documents() if results.rendered(p) != p.read_text()]
     assert not stale, f"stale generated blocks in {stale}: run python -m benchmarks results"
     summary = results.RESULTS / "summary.md"
     assert summary.read_text() == results.rendered_summary(), "run python -m benchmarks results"

@@ -94,6 +94,9 @@ class Declaration:
         task_of: for a goal variant, the task whose dynamics, seeds, success, conditions and
             error key it shares (its agents are compared on that task's terms).
         kwargs: registration kwargs (defaults a variant sets on its entry point).
+        key_feature: ``"module:attribute"`` of the :class:`~vsenvs.contexts.Derived` feature of
+            the context that matters most for the task's policies: the x axis of its held-out
+            plot (``python -m benchmarks results``; a goal variant is drawn in its task's).
     """
 
     id: str
@@ -112,6 +115,7 @@ class Declaration:
     speed: tuple[tuple[Mapping[str, Any], bool], ...] = ()
     task_of: str | None = None
     kwargs: Mapping[str, Any] = field(default_factory=dict)
+    key_feature: str | None = None
 
     @property
     def task(self) -> Declaration:
@@ -137,6 +141,9 @@ def declare(**fields: Any) -> Declaration:
 # -- paper 000: PBVS without hand-eye calibration ---------------------------------------------
 _MFPT = "controllers:PBVSMFPT.from_env"
 _GRADIENT = PolicySpec("controllers:PBVSGradient.from_env", {"rho": 0.4})
+# The law's uncertainty set is the hand-eye pose, and its rotation part is what bends the loop:
+# over the held-out plants every law's time to tolerance, and PPO's, grows with its angle.
+_HAND_EYE_ANGLE = "vsenvs.contexts:HAND_EYE_ANGLE"
 _PBVS_SUMMARY = "UR10e, eye-in-hand camera at an *unknown* hand-eye pose, checkerboard + PnP"
 declare(
     id="vsenvs/PBVSArm-v1",
@@ -167,6 +174,7 @@ declare(
         ({"sensor": "image"}, False),  # the default 1280x1024
         ({"sensor": "image", "image_size": (640, 480)}, False),
     ),
+    key_feature=_HAND_EYE_ANGLE,
 )
 declare(
     id="vsenvs/PBVSArmTracking-v1",
@@ -182,9 +190,13 @@ declare(
     # is_success at an episode's end means "on target after the last displacement".
     train_kwargs={"sensor": "keypoints", "displace_on_success": False},
     speed=(({"sensor": "keypoints"}, False),),
+    key_feature=_HAND_EYE_ANGLE,
 )
 
 # -- paper 001: model-free cable robot control -------------------------------------------------
+# From P0 to PT cable B's length changes most (0.36 m, against 0.18 and 0.09 m), so at a bounded
+# motor speed B's pulley radius sets how fast a policy that is not told it can go.
+_PULLEY_RADIUS_B = "vsenvs.contexts:PULLEY_RADIUS_B_MM"
 declare(
     id="vsenvs/CableRobot-v1",
     entry_point="vsenvs.envs.cable_robot:CableRobotEnv",
@@ -205,6 +217,7 @@ declare(
     train_kwargs={"sensor": "position"},
     quick=True,
     speed=(({"sensor": "position"}, True), ({"sensor": "rgbd"}, False)),
+    key_feature=_PULLEY_RADIUS_B,
 )
 
 declare(
@@ -222,9 +235,12 @@ declare(
     },
     conditions={"radii 8/10/12 mm": Condition({"pulley_radii": (0.008, 0.010, 0.012)})},
     speed=(({"sensor": "position"}, False),),
+    key_feature=_PULLEY_RADIUS_B,
 )
 
 # -- paper 002: sampled-data IBVS with 3-D features --------------------------------------------
+# The one model error of the IBVS tasks: the perceived camera model (depth noise is zero-mean).
+_INTRINSICS_ERROR = "vsenvs.contexts:INTRINSICS_ERROR_PERCENT"
 _IBVS_POLICIES = {
     "Lyapunov gain (Prop. 3)": PolicySpec("controllers:IBVSLyapunovGain.from_env"),
     "Classic (lambda=1, sat.)": PolicySpec(
@@ -259,6 +275,7 @@ declare(
         ({"robot": "iiwa7", "sensor": "points"}, False),
         ({"robot": "ideal", "sensor": "rgbd"}, False),
     ),
+    key_feature=_INTRINSICS_ERROR,
 )
 declare(
     id="vsenvs/IBVS3DTracking-v1",
@@ -274,6 +291,7 @@ declare(
     conditions={"robot iiwa7": Condition({"robot": "iiwa7"})},
     train_kwargs=_IDEAL,
     speed=((_IDEAL, False),),
+    key_feature=_INTRINSICS_ERROR,
 )
 
 # -- classical 2-D IBVS on the rig of paper 000 -------------------------------------------------
@@ -304,6 +322,7 @@ declare(
         ({"sensor": "keypoints"}, False),
         ({"sensor": "image", "image_size": (640, 480)}, False),
     ),
+    key_feature=_INTRINSICS_ERROR,
 )
 
 # -- goal-conditioned variants (vsenvs/goal.py), for SB3's HER ---------------------------------

@@ -18,17 +18,32 @@ Features are floats; :meth:`ContextSpace.normalise` maps them to [-1, 1] for
 ``context_visible=True``. A feature whose range is one point (``low == high``, e.g. a
 hand-eye interval the user closed) is fixed by every distribution and normalises to 0.
 docs/contexts.md lists the features of every task.
+
+A :class:`Derived` feature is one number of a context dict in the unit a reader thinks in
+(the hand-eye rotation angle in degrees, a pulley radius in mm, the intrinsics error in %):
+what the README's held-out plots put on their x axis (a declaration's ``key_feature``).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-__all__ = ["DISTRIBUTIONS", "SHELL", "ContextSpace", "Feature"]
+from controllers.geometry import log_so3, ypr_rotation
+
+__all__ = [
+    "DISTRIBUTIONS",
+    "HAND_EYE_ANGLE",
+    "INTRINSICS_ERROR_PERCENT",
+    "PULLEY_RADIUS_B_MM",
+    "SHELL",
+    "ContextSpace",
+    "Derived",
+    "Feature",
+]
 
 #: The named distributions, in the order of their spawn keys.
 DISTRIBUTIONS = ("nominal", "train", "test", "extrapolate")
@@ -130,3 +145,41 @@ class ContextSpace:
             for f in self.features
         ]
         return np.clip(np.array(values, dtype=np.float32), -1.0, 1.0)
+
+
+@dataclass(frozen=True)
+class Derived:
+    """A number ``of(*values)`` of the context features ``needs``, in ``unit``."""
+
+    label: str
+    unit: str
+    needs: tuple[str, ...]
+    of: Callable[..., float]
+
+    def __call__(self, context: Mapping[str, float]) -> float:
+        """Its value on ``context``; a ``ValueError`` names the features ``context`` lacks."""
+        missing = [name for name in self.needs if name not in context]
+        if missing:
+            raise ValueError(f"{self.label} needs the context features {missing}")
+        return float(self.of(*(context[name] for name in self.needs)))
+
+
+def _hand_eye_angle(alpha: float, beta: float, gamma: float) -> float:
+    """The angle (deg) of the hand-eye rotation ``R_x(gamma) R_y(beta) R_z(alpha)``
+    (docs/paper000.md §1.2): ``|log R|``, not the norm of the three Euler angles."""
+    return float(np.degrees(np.linalg.norm(log_so3(ypr_rotation(alpha, beta, gamma)))))
+
+
+#: The PBVS plant's hand-eye rotation angle (deg).
+HAND_EYE_ANGLE = Derived(
+    "hand-eye rotation angle",
+    "deg",
+    ("hand_eye_alpha", "hand_eye_beta", "hand_eye_gamma"),
+    _hand_eye_angle,
+)
+#: The cable robot's pulley radius of motor B (mm).
+PULLEY_RADIUS_B_MM = Derived("pulley radius B", "mm", ("pulley_radius_B",), lambda r: 1e3 * r)
+#: The perceived intrinsics' relative error (%).
+INTRINSICS_ERROR_PERCENT = Derived(
+    "intrinsics error", "%", ("intrinsics_error",), lambda error: 100.0 * error
+)
