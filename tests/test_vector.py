@@ -184,6 +184,7 @@ def test_num_envs_is_a_positive_int() -> None:
         (np.zeros((3, 6)), r"shape \(3, 6\)"),
         (np.zeros(6), "shape"),
         (np.array([[0.0] * 5 + [np.nan]] * 2), "NaN or inf"),
+        (np.zeros((2, 6), dtype=bool), "real numeric"),
         (np.full((2, 6), "0.5"), "real numeric"),
     ],
 )

@@ -88,6 +88,7 @@ __all__ = [
     "Disturbance",
     "Plant",
     "ServoEnv",
+    "checked_actions",
     "merge_info",
     "project",
 ]
@@ -447,20 +448,9 @@ class ServoEnv(gym.Env):
 
     def validate_action(self, action: np.ndarray) -> tuple[np.ndarray, bool]:
         """``(action clipped to [-1, 1], whether it was clipped)``; ValueError if malformed
-        (booleans, complex numbers and strings are not actions, not even ``"0.5"``)."""
-        try:
-            raw = np.asarray(action)
-            a = raw.astype(float) if raw.dtype.kind in "iuf" else None
-        except (TypeError, ValueError):
-            a = None
-        if a is None:
-            raise ValueError(f"action must be a real numeric array, got {action!r}")
-        if a.shape != self.action_space.shape:
-            raise ValueError(f"action has shape {a.shape}, expected {self.action_space.shape}")
-        if not np.isfinite(a).all():
-            raise ValueError(f"action contains NaN or inf: {a}")
-        clipped = np.minimum(np.maximum(a, -1.0), 1.0)
-        return clipped, bool((clipped != a).any())
+        (:func:`checked_actions`)."""
+        clipped, was = checked_actions(action, self.action_space.shape)
+        return clipped, bool(was)
 
     @property
     def camera_sensor(self) -> CameraSensor | None:
@@ -560,6 +550,25 @@ class ServoEnv(gym.Env):
         if self.render_mode == "human":
             self.sim.show()
         return observation, info, reading
+
+
+def checked_actions(action: Any, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """``(action clipped to [-1, 1], whether it was clipped)`` for an action of ``shape`` (or a
+    batch ``(N, d)``: one flag per row); ValueError if malformed (booleans, complex numbers and
+    strings are not actions, not even ``"0.5"``; NaN or inf)."""
+    try:
+        raw = np.asarray(action)
+        a = raw.astype(float) if raw.dtype.kind in "iuf" else None
+    except (TypeError, ValueError):
+        a = None
+    if a is None:
+        raise ValueError(f"action must be a real numeric array, got {action!r}")
+    if a.shape != shape:
+        raise ValueError(f"action has shape {a.shape}, expected {shape}")
+    if not np.isfinite(a).all():
+        raise ValueError(f"action contains NaN or inf: {a}")
+    clipped = np.minimum(np.maximum(a, -1.0), 1.0)
+    return clipped, (clipped != a).any(-1)
 
 
 def _frame_size(name: str, value: Any) -> tuple[int, int]:

@@ -32,7 +32,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space, create_empty_array
 
-from vsenvs.envs.base import ServoEnv, project
+from vsenvs.envs.base import ServoEnv, checked_actions, project
 
 __all__ = ["AUTORESET_MODES", "BatchedServoEnv"]
 
@@ -172,23 +172,9 @@ class BatchedServoEnv(VectorEnv):
         return info
 
     def _validate(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(actions clipped to [-1, 1], which rows were clipped)``; the single
-        environment's errors for a malformed batch."""
-        shape = self.action_space.shape
-        try:
-            raw = np.asarray(actions)
-            a = raw.astype(float) if raw.dtype.kind in "iuf" else None
-        except (TypeError, ValueError):
-            a = None
-        if a is None:
-            raise ValueError(f"actions must be a real numeric array, got {actions!r}")
-        if a.shape != shape:
-            raise ValueError(f"actions have shape {a.shape}, expected {shape}")
-        if not np.isfinite(a).all():
-            rows = np.flatnonzero(~np.isfinite(a).all(-1)).tolist()
-            raise ValueError(f"actions contain NaN or inf (rows {rows})")
-        clipped = np.minimum(np.maximum(a, -1.0), 1.0)
-        return clipped, (clipped != a).any(-1)
+        """``(actions clipped to [-1, 1], which rows were clipped)``: the single environment's
+        check (:func:`~vsenvs.envs.base.checked_actions`) on the batch."""
+        return checked_actions(actions, self.action_space.shape)
 
     def _project(self, observation: Any) -> Any:
         """A batch of observations clipped into the single observation space (its dtype)."""
