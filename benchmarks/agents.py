@@ -9,7 +9,14 @@
     <algo>/<env>_1/record.json           the training record (benchmarks/train.py)
     <algo>/<env>_1/learning_curve.png    its learning curve
     <algo>/<env>_1/README.md             the model card
+    context-train/<algo>/<env>_1/...     the same, of the agents trained on the "train" set
+    context-train/seeds/, seeds/         the final-evaluation records of the unshipped seeds
     manifest.json                        the SHA-256 of every file above
+
+The agents trained on one plant (the registered defaults) are named ``SB3 PPO``, ``SB3 SAC``;
+those trained on the plants of the ``"train"`` distribution (``train --context train``,
+docs/contexts.md) ``SB3 PPO (trained on set)``; ``rl_zoo3.enjoy -f
+benchmarks/models/context-train`` runs them.
 
 Only the zips the manifest lists are loaded, each checked against it first, and without
 unpickling anything from it (:func:`vsenvs.agents.load_zip`). Each agent is given as a loader
@@ -33,7 +40,16 @@ import yaml
 from vsenvs import agents, sb3zip
 from vsenvs.catalog import DECLARATIONS
 
-__all__ = ["MODELS", "models_command", "plot_curve", "ship", "shipped_agents", "zip_agent"]
+__all__ = [
+    "MODELS",
+    "SHIPPED_CONTEXTS",
+    "models_command",
+    "plot_curve",
+    "ship",
+    "shipped_agents",
+    "trained_on",
+    "zip_agent",
+]
 
 #: The shipped agents' folder (``vsenvs.agents.MODELS``, found from any working directory).
 MODELS = agents.MODELS
@@ -50,9 +66,14 @@ def zip_agent(path: Path, algo: str) -> Callable[[gym.Env], Any]:
     return load
 
 
-def _shipped_agent(env_id: str, algo: str) -> Callable[[gym.Env], Any]:
+#: The training distributions of the shipped agents (``None``: the one plant of the
+#: registered defaults; docs/contexts.md) and what their names add.
+SHIPPED_CONTEXTS: dict[str | None, str] = {None: "", "train": " (trained on set)"}
+
+
+def _shipped_agent(env_id: str, algo: str, context: str | None) -> Callable[[gym.Env], Any]:
     def load(env: gym.Env) -> Any:
-        return agents.load_shipped(MODELS, env_id, algo, env)
+        return agents.load_shipped(env_id, algo, env, MODELS, context=context)
 
     return load
 
@@ -62,13 +83,26 @@ def shipped_agents(env_id: str) -> dict[str, Callable[[gym.Env], Any]]:
     (name: loader); each loader checks its zip against the manifest.
 
     Agents of a goal variant (``...Goal-v1``) trained with HER (hyperparams/*.yml) and are
-    named so.
+    named so; those trained on the ``"train"`` set end in ``(trained on set)``
+    (:data:`SHIPPED_CONTEXTS`).
     """
     her = " + HER" if DECLARATIONS[env_id].kind == "goal" else ""
     return {
-        f"SB3 {algo.upper()}{her}": _shipped_agent(env_id, algo)
-        for algo in agents.shipped_zips(MODELS, env_id)
+        f"SB3 {algo.upper()}{her}{label}": _shipped_agent(env_id, algo, context)
+        for context, label in SHIPPED_CONTEXTS.items()
+        for algo in agents.shipped_zips(MODELS, env_id, context)
     }
+
+
+def _label(context: str | None) -> str:
+    """What an agent's name adds for its training distribution (:data:`SHIPPED_CONTEXTS`)."""
+    return SHIPPED_CONTEXTS.get(context, f" (trained on {context!r})")
+
+
+def trained_on(record: dict[str, Any]) -> str | None:
+    """The distribution of plants a training record trained on (``train --context``), or
+    ``None`` for the plant of its kwargs."""
+    return (record.get("context") or {}).get("trained_on")
 
 
 def zoo_config(record: dict[str, Any]) -> dict[str, Any]:
@@ -117,17 +151,33 @@ def model_card(record: dict[str, Any]) -> str:
     hyperparameters = yaml.safe_dump(zoo_config(record), sort_keys=True).rstrip()
     versions = ", ".join(f"{k} {v}" for k, v in record["versions"].items())
     successes = sum(final["successes"])
+    context = trained_on(record)
+    folder = agents.context_dir(Path("benchmarks/models"), context).as_posix()
+    inside = f"{agents.context_dir(Path(), context).as_posix()}/" if context else ""
+    judged = record["eval_env_kwargs"].get("context")
+    plants = (
+        f'\n- **Plants**: trained on plants drawn from the `"{context}"` contexts, one per '
+        f'episode (docs/contexts.md), judged on `"{judged}"` plants.'
+        if context
+        else ""
+    )
+    # The packaged folder by default; the call of the older cards when trained on one plant.
+    load = (
+        f'"{env_id}", "{algo}", env, context={json.dumps(context)}'
+        if context
+        else f'"benchmarks/models", "{env_id}", "{algo}", env'
+    )
     return f"""---
 library_name: stable-baselines3
 license: mit
 tags: [reinforcement-learning, stable-baselines3, rl-zoo3, {env_id}]
 ---
-# {algo.upper()}{her} on {env_id}
+# {algo.upper()}{her} on {env_id}{_label(context)}
 
 A {algo.upper()}{her} agent (stable-baselines3 / sb3-contrib) of vsenvs' `{env_id}`: the
 {record["kept"]["model"]} model of {record["training_steps"]} training steps \
 (seed {record["seed"]}, {record["wall_time_s"]:.0f} s).
-
+{plants}
 - **Final success**: {successes}/{final["episodes"]} deterministic episodes
   (seeds {final["seeds"][0]}–{final["seeds"][-1]}, mean return {final["mean_return"]:.3g})
   under the evaluation conditions `{json.dumps(record["eval_env_kwargs"])}`.
@@ -152,20 +202,20 @@ import gymnasium as gym
 from vsenvs import agents
 
 env = gym.make("{env_id}", {_kwargs(record["eval_env_kwargs"])})
-model = agents.load_shipped("benchmarks/models", "{env_id}", "{algo}", env)
+model = agents.load_shipped({load})
 ```
 
 With SB3 alone (it unpickles the zip's `data`: only for a file you trust), `vsenvs` installed:
-`{algo.upper()}.load("{algo}/{name}_1/{name}.zip", env=env)`. An agent of a goal variant
+`{algo.upper()}.load("{inside}{algo}/{name}_1/{name}.zip", env=env)`. An agent of a goal variant
 (`...Goal-v1`, HER) loads only with `env=`, as SB3 requires for a `HerReplayBuffer`.
 With rl-baselines3-zoo (`rl_zoo3.record_video` has no `--gym-packages`, so vsenvs is imported
 before it; it renders headless, rgb_array through EGL):
 
 ```bash
 python -m rl_zoo3.enjoy --algo {algo} --env {env_id} --gym-packages vsenvs \\
-    -f benchmarks/models --no-render
+    -f {folder} --no-render
 python -c "import runpy, vsenvs; runpy.run_module('rl_zoo3.record_video', run_name='__main__')" \\
-    --algo {algo} --env {env_id} -f benchmarks/models -o videos
+    --algo {algo} --env {env_id} -f {folder} -o videos
 ```
 
 ## License
@@ -183,6 +233,8 @@ def plot_curve(record: dict[str, Any], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     curve, final = np.array(record["learning_curve"]).reshape(-1, 3), record["final"]
+    held_out = record["eval_env_kwargs"].get("context")
+    judged = f", {held_out!r} plants" if held_out else ""
     fig, ax = plt.subplots(figsize=(5, 3))
     ax.plot(curve[:, 0] / 1e3, curve[:, 1], "o-", color="tab:blue", label="eval success")
     ax.plot(
@@ -191,10 +243,11 @@ def plot_curve(record: dict[str, Any], path: Path) -> None:
         "*",
         color="tab:green",
         markersize=12,
-        label=f"final ({final['episodes']} episodes)",
+        label=f"final ({final['episodes']} episodes{judged})",
     )
     ax.set(xlabel="timesteps (thousands)", ylabel="success rate", ylim=(-0.05, 1.05))
-    ax.set_title(f"{record['algo'].upper()} on {record['env_id']}", fontsize=10)
+    context = trained_on(record)
+    ax.set_title(f"{record['algo'].upper()} on {record['env_id']}{_label(context)}", fontsize=10)
     ax.legend(fontsize=7, loc="upper left")
     twin = ax.twinx()
     twin.plot(curve[:, 0] / 1e3, curve[:, 2], "s--", color="tab:orange")
@@ -206,16 +259,17 @@ def plot_curve(record: dict[str, Any], path: Path) -> None:
 
 def ship(models: Path, record: dict[str, Any], model: bytes) -> Path:
     """Write an agent's run folder under ``models`` (module docstring: ``model`` is the zip's
-    content, the rest comes from the training ``record``) and rewrite the manifest; returns
-    the run folder. An existing run folder of the agent is replaced.
+    content, the rest comes from the training ``record``; an agent trained on a distribution
+    of plants goes to its :func:`vsenvs.agents.context_dir`) and rewrite the manifest of
+    ``models``; returns the run folder. An existing run folder of the agent is replaced.
     """
-    env_id, algo = record["env_id"], record["algo"]
-    folder = agents.run_dir(models, env_id, algo)
+    env_id, algo, context = record["env_id"], record["algo"], trained_on(record)
+    folder = agents.run_dir(models, env_id, algo, context)
     if folder.exists():
         shutil.rmtree(folder)
     config = folder / agents.zoo_name(env_id)
     config.mkdir(parents=True)
-    agents.model_path(models, env_id, algo).write_bytes(model)
+    agents.model_path(models, env_id, algo, context).write_bytes(model)
     (config / "config.yml").write_text(yaml.safe_dump(zoo_config(record), sort_keys=True))
     (config / "args.yml").write_text(yaml.safe_dump(zoo_args(record), sort_keys=True))
     (folder / "record.json").write_text(json.dumps(record, indent=1, default=str))

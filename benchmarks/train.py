@@ -17,7 +17,9 @@ writes into ``benchmarks/models``, and refuses to replace a shipped agent withou
 model card by hand). ``--seeds 0-4`` trains one run per seed, each into ``--out``'s
 ``seed<k>`` folder. ``--context train`` trains on the plants of the ``"train"`` distribution
 (docs/contexts.md), with the evaluations during training drawn from it too, and judges the final
-model on the held-out ``"test"`` plants.
+model on the held-out ``"test"`` plants; its run folder is in the models folder's
+``context-train/`` (benchmarks/agents.py), which ``--ship`` ships beside the agent trained on
+one plant.
 
 ``--ray ADDRESS`` runs each training as a Ray task on that cluster (``"local"`` starts one
 here) and brings its record and zip back into the models folder: vsenvs, controllers and
@@ -57,7 +59,7 @@ from tqdm import tqdm
 import vsenvs
 from benchmarks import integer_at_least, seed_set, without
 from benchmarks._ray import ray_map, search_path
-from benchmarks.agents import MODELS, ship
+from benchmarks.agents import MODELS, SHIPPED_CONTEXTS, ship
 from vsenvs import agents
 
 # The library parts live in vsenvs.agents; these names keep loading the zips and yml files
@@ -85,20 +87,22 @@ EVAL_KWARGS: dict[str, dict[str, Any]] = {
 FINAL_SEED = 10_000
 
 
-def model_dir(env_id: str, algo: str, out: Path = MODELS) -> Path:
-    """Run folder of the ``algo`` agent of ``env_id`` in the models folder ``out``."""
-    return agents.run_dir(out, env_id, algo)
+def model_dir(env_id: str, algo: str, out: Path = MODELS, context: str | None = None) -> Path:
+    """Run folder of the ``algo`` agent of ``env_id`` trained on ``context`` (``None``: the
+    registered plant) in the models folder ``out`` (:func:`vsenvs.agents.context_dir`)."""
+    return agents.run_dir(out, env_id, algo, context)
 
 
-def load_agent(env_id: str, algo: str, out: Path = MODELS) -> Any:
-    """The ``algo`` agent of ``env_id`` in ``out`` (SB3 or sb3-contrib class), on the CPU,
+def load_agent(env_id: str, algo: str, out: Path = MODELS, context: str | None = None) -> Any:
+    """The ``algo`` agent of ``env_id`` trained on ``context`` in ``out`` (SB3 or sb3-contrib
+    class), on the CPU,
     checked against the folder's manifest and loaded without unpickling the file.
 
     It is loaded with an :data:`EVAL_KWARGS` environment, which SB3 needs to rebuild a
     ``HerReplayBuffer`` (agents of the goal variants).
     """
     env = gym.make(env_id, **EVAL_KWARGS[env_id])
-    return agents.load_shipped(out, env_id, algo, env)
+    return agents.load_shipped(env_id, algo, env, out, context=context)
 
 
 def final_evaluation(
@@ -211,9 +215,15 @@ def main(argv: list[str]) -> int:
         parser.error("normalize must keep norm_obs=False: the zip must be the whole policy")
     if args.ship and len(args.seeds) > 1:
         parser.error("--ship takes one seed (the shipped agent): train the others into --out")
+    if args.ship and args.context not in SHIPPED_CONTEXTS:
+        parser.error(
+            f"--ship: the shipped agents are trained on one plant or on the 'train' set, not on "
+            f"{args.context!r} (the 'test' plants are the held-out ones): use --out"
+        )
     out = MODELS if args.ship else args.out
-    if args.ship and model_dir(args.env, args.algo, out).exists() and not args.force:
-        parser.error(f"{model_dir(args.env, args.algo, out)} is a shipped agent: pass --force")
+    shipped = model_dir(args.env, args.algo, out, args.context)
+    if args.ship and shipped.exists() and not args.force:
+        parser.error(f"{shipped} is a shipped agent: pass --force")
     if args.ray is not None and importlib.util.find_spec("ray") is None:
         parser.error('--ray needs Ray, which is not installed: pip install "vsenvs[ray]"')
     args.yml_env_kwargs = dict(entries[args.env].get("env_kwargs") or {})

@@ -7,6 +7,7 @@ import contextlib
 import io
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -19,16 +20,19 @@ import numpy as np
 import pytest
 
 import vsenvs
-from benchmarks.agents import MODELS, shipped_agents, zip_agent
+from benchmarks.agents import MODELS, SHIPPED_CONTEXTS, ship, shipped_agents, zip_agent
 from benchmarks.train import EVAL_KWARGS
 from vsenvs import agents, sb3zip
 
 ROOT = Path(__file__).resolve().parent.parent
 CABLE = "vsenvs/CableRobot-v1"
-#: (env id, algo) of every agent the manifest lists.
-SHIPPED = sorted(
-    (env_id, algo) for env_id in vsenvs.ENV_IDS for algo in agents.shipped_zips(MODELS, env_id)
-)
+#: (env id, algo, training distribution) of every agent the manifest lists.
+SHIPPED = [
+    (env_id, algo, context)
+    for env_id in vsenvs.ENV_IDS
+    for context in SHIPPED_CONTEXTS
+    for algo in agents.shipped_zips(MODELS, env_id, context)
+]
 
 
 class _Payload:
@@ -155,18 +159,48 @@ def test_user_zips_load_safely_and_bad_algorithm_names_are_refused(tmp_path):
     assert type(model.policy).__name__ == "SACPolicy" and _acts(model, CABLE)
     with pytest.raises(ValueError, match="algo must name"):
         agents.algorithm_class("nope")
-    assert set(shipped_agents(CABLE)) == {"SB3 PPO", "SB3 SAC"}
+    assert set(shipped_agents(CABLE)) == {"SB3 PPO", "SB3 SAC", "SB3 PPO (trained on set)"}
     assert set(shipped_agents("vsenvs/IBVS3DGoal-v1")) == {"SB3 SAC + HER"}
 
 
-@pytest.mark.parametrize(("env_id", "algo"), SHIPPED)
-def test_rl_zoo3_finds_each_shipped_agent_and_its_config(env_id, algo):
+def test_the_agent_trained_on_the_set_ships_beside_the_one_trained_on_one_plant(tmp_path):
+    one_plant, on_set = (agents.shipped_zips(MODELS, CABLE, c)["ppo"] for c in (None, "train"))
+    assert on_set == agents.model_path(MODELS, CABLE, "ppo", "train")
+    assert on_set.parents[2] == agents.context_dir(MODELS, "train") == MODELS / "context-train"
+    assert on_set.read_bytes() != one_plant.read_bytes()
+    assert "sac" not in agents.shipped_zips(MODELS, CABLE, "train")
+    record = json.loads((on_set.parent / "record.json").read_text())
+    assert record["context"] == {"trained_on": "train", "final_on": "test"}
+    assert record["eval_env_kwargs"]["context"] == "test"  # judged on held-out plants
+    env = gym.make(CABLE, **EVAL_KWARGS[CABLE])
+    assert _acts(agents.load_shipped(CABLE, "ppo", env, context="train"), CABLE)
+    with pytest.raises(agents.ManifestError, match="is not listed"):
+        agents.load_shipped(CABLE, "sac", env, context="train")
+    with pytest.raises(ValueError, match="context must be None or one of"):
+        agents.context_dir(MODELS, "bogus")
+    # Shipping a record trained on the set puts it there, under the folder's one manifest.
+    folder = ship(tmp_path, record, on_set.read_bytes())
+    assert folder == agents.run_dir(tmp_path, CABLE, "ppo", "train")
+    assert set(agents.shipped_zips(tmp_path, CABLE, "train")) == {"ppo"}
+    assert agents.shipped_zips(tmp_path, CABLE) == {}
+    assert not (agents.context_dir(tmp_path, "train") / agents.MANIFEST).exists()
+    card = (folder / "README.md").read_text()
+    assert "(trained on set)" in card and "-f benchmarks/models/context-train" in card
+    (loading,) = re.findall(r"```python\n(.*?)```", card, re.S)
+    namespace: dict = {}
+    exec(compile(loading, "README.md", "exec"), namespace)  # noqa: S102 (the card's own code)
+    assert _acts(namespace["model"], CABLE)
+    assert namespace["env"].unwrapped.spec.kwargs["context"] == "test"
+
+
+@pytest.mark.parametrize(("env_id", "algo", "context"), SHIPPED)
+def test_rl_zoo3_finds_each_shipped_agent_and_its_config(env_id, algo, context):
     from huggingface_sb3 import EnvironmentName
     from rl_zoo3.utils import get_model_path, get_saved_hyperparams, get_wrapper_class
 
     name = EnvironmentName(env_id)
-    _, model, log_path = get_model_path(0, str(MODELS), algo, name)
-    assert Path(model) == agents.model_path(MODELS, env_id, algo)
+    _, model, log_path = get_model_path(0, str(agents.context_dir(MODELS, context)), algo, name)
+    assert Path(model) == agents.model_path(MODELS, env_id, algo, context)
     hyperparams, _ = get_saved_hyperparams(os.path.join(log_path, name), test_mode=True)
     assert not hyperparams["normalize"]  # so no vecnormalize.pkl is needed
     assert hyperparams["policy"].startswith("vsenvs.agents.")
@@ -174,6 +208,8 @@ def test_rl_zoo3_finds_each_shipped_agent_and_its_config(env_id, algo):
     assert wrap is None or isinstance(wrap(gym.make(env_id)), gym.Wrapper)
     record = json.loads((Path(log_path) / "record.json").read_text())
     assert (record["env_id"], record["algo"]) == (env_id, algo)
+    assert (record.get("context") or {}).get("trained_on") == context
+    assert (hyperparams.get("env_kwargs") or {}).get("context") == context  # rl_zoo3 trained on it
     card = (Path(log_path) / "README.md").read_text()
     assert "license: mit" in card and f"{sum(record['final']['successes'])}/" in card
 
@@ -182,7 +218,7 @@ def test_rl_zoo3_finds_each_shipped_agent_and_its_config(env_id, algo):
 def test_every_shipped_zip_loads_with_plain_sb3_from_a_foreign_cwd(tmp_path):
     (tmp_path / "benchmarks").mkdir()
     (tmp_path / "benchmarks" / "__init__.py").write_text("")
-    jobs = [(str(agents.model_path(MODELS, e, a)), e, a, EVAL_KWARGS[e]) for e, a in SHIPPED]
+    jobs = [(str(agents.model_path(MODELS, e, a, c)), e, a, EVAL_KWARGS[e]) for e, a, c in SHIPPED]
     code = """if True:
         import json, sys
         import benchmarks, gymnasium as gym, sb3_contrib, stable_baselines3, vsenvs

@@ -106,7 +106,8 @@ def test_training_on_a_context_set_is_judged_on_held_out_plants(tmp_path):
     argv = ["--env", "vsenvs/CableRobot-v1", "--algo", "ppo", "--steps", "256", "--out"]
     argv += [str(tmp_path), "--evals", "1", "--eval-episodes", "1", "--final-episodes", "2"]
     assert train.main([*argv, "--context", "train", "--hyperparams", *PPO_SMOKE]) == 0
-    folder = train.model_dir("vsenvs/CableRobot-v1", "ppo", tmp_path)
+    folder = train.model_dir("vsenvs/CableRobot-v1", "ppo", tmp_path, "train")
+    assert folder.is_relative_to(tmp_path / "context-train")
     record = json.loads((folder / "record.json").read_text())
     assert record["context"] == {"trained_on": "train", "final_on": "test"}
     assert record["env_kwargs"]["context"] == "train"  # what rl_zoo3 trained with
@@ -143,6 +144,16 @@ def test_train_writes_to_a_scratch_folder_unless_shipping(monkeypatch, tmp_path,
         train.main([*ship, "--force"])
     with pytest.raises(_Trained):  # an agent not shipped yet
         train.main(["--env", "vsenvs/CableRobot-v1", "--algo", "tqc", "--ship"])
+    # The agent trained on the 'train' set is another shipped agent, refused the same way.
+    with pytest.raises(SystemExit) as exit_:
+        train.main([*ship, "--context", "train"])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and "context-train" in err and "pass --force" in err
+    # Only one plant or the 'train' set ship: the 'test' plants are the held-out ones.
+    for context in ("test", "nominal", "extrapolate"):
+        with pytest.raises(SystemExit) as exit_:
+            train.main([*ship, "--context", context, "--force"])
+        assert exit_.value.code == 2 and f"not on {context!r}" in capsys.readouterr().err
     assert "--ship" not in train._reproducible([*ship, "--force", "--out", "x"])
 
 

@@ -8,7 +8,10 @@ does not import this module.
 - :class:`FailurePenalty`, :class:`SuccessBonus`: training-only reward terms.
 - A folder of agents in rl-baselines3-zoo's layout (:func:`model_path`), with a manifest
   (:data:`MANIFEST`: the SHA-256 of every file) that is checked before a file is read; the
-  shipped agents' folder is :data:`MODELS` (``python -m benchmarks models --path``).
+  shipped agents' folder is :data:`MODELS` (``python -m benchmarks models --path``). Agents
+  trained on a distribution of plants (``context="train"``, docs/contexts.md) live in its
+  subfolder ``context-train/``, a folder of the same layout under the same manifest
+  (:func:`context_dir`).
 - :func:`load_zip`: an SB3 zip loaded without unpickling anything from it. SB3 unpickles every
   ``:serialized:`` entry of the zip's ``data`` with cloudpickle unless ``custom_objects``
   replaces it; the zip is first validated by :mod:`vsenvs.sb3zip` (caps, members, entries,
@@ -52,6 +55,7 @@ except ModuleNotFoundError as error:
 
 from controllers import validate
 from vsenvs import sb3zip
+from vsenvs.contexts import DISTRIBUTIONS
 
 __all__ = [
     "MANIFEST",
@@ -64,6 +68,7 @@ __all__ = [
     "ScaledTQCPolicy",
     "SuccessBonus",
     "algorithm_class",
+    "context_dir",
     "load_shipped",
     "load_zip",
     "model_path",
@@ -184,16 +189,30 @@ def zoo_name(env_id: str) -> str:
     return env_id.replace("/", "-")
 
 
-def run_dir(models: Path, env_id: str, algo: str) -> Path:
-    """The run folder of ``algo`` on ``env_id``: ``<models>/<algo>/<zoo name>_1``, the first
-    experiment in rl-baselines3-zoo's layout (``rl_zoo3.utils.get_model_path``)."""
-    return Path(models) / algo / f"{zoo_name(env_id)}_1"
+def context_dir(models: Path, context: str | None = None) -> Path:
+    """The folder, inside the models folder ``models``, of the agents trained on the plants of
+    the distribution ``context`` (one of :data:`vsenvs.contexts.DISTRIBUTIONS`):
+    ``<models>/context-<context>``, in rl-baselines3-zoo's layout of its own (so
+    ``rl_zoo3.enjoy -f`` runs its agents) and listed in the manifest of ``models``; ``None``
+    (trained on the plant the kwargs give): ``models`` itself."""
+    if context is None:
+        return Path(models)
+    if context not in DISTRIBUTIONS:
+        raise ValueError(f"context must be None or one of {DISTRIBUTIONS}, got {context!r}")
+    return Path(models) / f"context-{context}"
 
 
-def model_path(models: Path, env_id: str, algo: str) -> Path:
+def run_dir(models: Path, env_id: str, algo: str, context: str | None = None) -> Path:
+    """The run folder of ``algo`` on ``env_id``: ``<context dir>/<algo>/<zoo name>_1``, the
+    first experiment in rl-baselines3-zoo's layout (``rl_zoo3.utils.get_model_path``), in the
+    folder of the agents trained on ``context`` (:func:`context_dir`)."""
+    return context_dir(models, context) / algo / f"{zoo_name(env_id)}_1"
+
+
+def model_path(models: Path, env_id: str, algo: str, context: str | None = None) -> Path:
     """The zip of ``algo`` on ``env_id``: ``<run dir>/<zoo name>.zip``, where ``rl_zoo3.enjoy``
     finds it; ``<run dir>/<zoo name>/`` holds its ``config.yml`` and ``args.yml``."""
-    return run_dir(models, env_id, algo) / f"{zoo_name(env_id)}.zip"
+    return run_dir(models, env_id, algo, context) / f"{zoo_name(env_id)}.zip"
 
 
 def _digest(data: bytes) -> str:
@@ -260,14 +279,17 @@ def verified_bytes(models: Path, path: Path) -> bytes:
     return data
 
 
-def shipped_zips(models: Path, env_id: str) -> dict[str, Path]:
-    """The agents of ``env_id`` that the manifest of ``models`` lists (algorithm: zip path)."""
+def shipped_zips(models: Path, env_id: str, context: str | None = None) -> dict[str, Path]:
+    """The agents of ``env_id`` trained on ``context`` (:func:`context_dir`) that the manifest
+    of ``models`` lists (algorithm: zip path)."""
     name = f"{zoo_name(env_id)}.zip"
+    prefix = context_dir(Path(), context).parts
     out = {}
     for key in sorted(read_manifest(models)):
-        parts = key.split("/")
-        if len(parts) == 3 and parts[2] == name and parts[1] == f"{zoo_name(env_id)}_1":
-            out[parts[0]] = Path(models) / key
+        parts = tuple(key.split("/"))
+        head, tail = parts[: len(prefix)], parts[len(prefix) :]
+        if head == prefix and len(tail) == 3 and tail[1:] == (f"{zoo_name(env_id)}_1", name):
+            out[tail[0]] = Path(models) / key
     return out
 
 
@@ -359,15 +381,23 @@ def load_zip(content: bytes, algo: str, env: gym.Env, *, name: str = "zip") -> A
         raise sb3zip.AgentFileError(f"{name}: SB3 cannot load it: {error}") from error
 
 
-def load_shipped(env_id: str, algo: str, env: gym.Env, models: Path | str | None = None) -> Any:
-    """The ``algo`` agent of ``env_id`` in the folder ``models`` (default :data:`MODELS`, the
-    packaged agents), checked against its manifest, then loaded by :func:`load_zip` for acting
-    in ``env``.
+def load_shipped(
+    env_id: str,
+    algo: str,
+    env: gym.Env,
+    models: Path | str | None = None,
+    *,
+    context: str | None = None,
+) -> Any:
+    """The ``algo`` agent of ``env_id`` trained on ``context`` (``None``: on one plant;
+    ``"train"``: on the ``"train"`` distribution, :func:`context_dir`) in the folder ``models``
+    (default :data:`MODELS`, the packaged agents), checked against its manifest, then loaded by
+    :func:`load_zip` for acting in ``env``.
 
     The older argument order ``load_shipped(models, env_id, algo, env)`` is still accepted.
     """
     if isinstance(env, str) and isinstance(models, gym.Env):
         env_id, algo, env, models = algo, env, models, env_id
     models = MODELS if models is None else Path(models)
-    path = model_path(models, env_id, algo)
+    path = model_path(models, env_id, algo, context)
     return load_zip(verified_bytes(models, path), algo, env, name=str(path))
