@@ -20,6 +20,12 @@ from vsenvs.catalog import DECLARATIONS
 SHIPPED = sorted(
     (env_id, algo) for env_id in vsenvs.ENV_IDS for algo in agents.shipped_zips(MODELS, env_id)
 )
+#: (env id, algo) of every agent shipped as trained on the "train" set.
+SHIPPED_ON_SET = sorted(
+    (env_id, algo)
+    for env_id in vsenvs.ENV_IDS
+    for algo in agents.shipped_zips(MODELS, env_id, "train")
+)
 #: Episodes of a shipped agent replayed (the record's first seeds): a chaotic trajectory may
 #: end differently on another CPU, so the replay is compared with the record as a success
 #: count (:func:`same_success_rate`), not episode by episode.
@@ -224,17 +230,22 @@ def test_success_bonus_pays_steps_within_tolerance_only():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("env_id", "algo"), SHIPPED)
-def test_shipped_agent_loads_with_the_pinned_sb3_and_reproduces_its_record(env_id, algo):
-    folder = train.model_dir(env_id, algo)
+@pytest.mark.parametrize(
+    ("env_id", "algo", "context"),
+    [(*agent, None) for agent in SHIPPED] + [(*agent, "train") for agent in SHIPPED_ON_SET],
+)
+def test_shipped_agent_loads_with_the_pinned_sb3_and_reproduces_its_record(env_id, algo, context):
+    folder = train.model_dir(env_id, algo, context=context)
     record = json.loads((folder / "record.json").read_text())
     assert record["env_id"] == env_id and record["algo"] == algo
     final = record["final"]
     assert final["episodes"] == len(final["seeds"]) == len(final["successes"]) >= 20
     assert final["success_rate"] == pytest.approx(np.mean(final["successes"]))
-    assert agents.model_path(MODELS, env_id, algo).stat().st_size < 5_000_000
-    model = train.load_agent(env_id, algo)
-    replay = train.final_evaluation(model, env_id, final["seeds"][:REPLAYS])
+    assert agents.model_path(MODELS, env_id, algo, context).stat().st_size < 5_000_000
+    model = train.load_agent(env_id, algo, context=context)
+    judged_on = record["eval_env_kwargs"].get("context")  # the held-out plants, if on a set
+    assert judged_on == ("test" if context else None)
+    replay = train.final_evaluation(model, env_id, final["seeds"][:REPLAYS], judged_on)
     record_count, replay_count = sum(final["successes"]), sum(replay["successes"])
     assert same_success_rate(record_count, final["episodes"], replay_count, REPLAYS), (
         f"{record_count}/{final['episodes']} recorded, {replay_count}/{REPLAYS} replayed"
@@ -263,3 +274,6 @@ def test_every_task_ships_a_ppo_and_the_regulation_tasks_a_sac_agent():
         "vsenvs/CableRobot-v1",
         "vsenvs/PBVSArm-v1",
     }
+    # Trained on the set: PPO, beside the PPO trained on one plant.
+    assert {algo for _, algo in SHIPPED_ON_SET} == {"ppo"}
+    assert {"vsenvs/CableRobot-v1"} <= {env for env, _ in SHIPPED_ON_SET} <= tasks
