@@ -87,10 +87,12 @@ def shipped_agents(env_id: str) -> dict[str, Callable[[gym.Env], Any]]:
     (:data:`SHIPPED_CONTEXTS`).
     """
     her = " + HER" if DECLARATIONS[env_id].kind == "goal" else ""
-    return {
+    zips = {context: agents.shipped_zips(MODELS, env_id, context) for context in SHIPPED_CONTEXTS}
+    return {  # each algorithm's agents side by side
         f"SB3 {algo.upper()}{her}{label}": _shipped_agent(env_id, algo, context)
+        for algo in sorted({algo for shipped in zips.values() for algo in shipped})
         for context, label in SHIPPED_CONTEXTS.items()
-        for algo in agents.shipped_zips(MODELS, env_id, context)
+        if algo in zips[context]
     }
 
 

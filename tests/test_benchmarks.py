@@ -16,6 +16,7 @@ import pytest
 import vsenvs
 from benchmarks import compare, protocol, report
 from benchmarks._evaluation import Job, wilson_interval
+from benchmarks.agents import SHIPPED_CONTEXTS
 from vsenvs.catalog import DECLARATIONS, resolve
 
 CABLE = "vsenvs/CableRobot-v1"
@@ -83,6 +84,23 @@ def test_every_protocol_has_a_held_out_row_per_env_and_policy_on_its_own_seeds()
             assert job.env_kwargs == {**nominal, "context": "test"}
     # --seeds / --episodes set the plants too (one per seed).
     assert protocol.protocol_of(seeds=3)["held_out"] == (0, 1, 2)
+
+
+def test_an_agent_trained_on_the_set_meets_the_one_trained_on_one_plant_on_the_same_plants():
+    on_set = [
+        (env_id, name)
+        for env_id, policies in protocol.POLICIES.items()
+        for name in policies
+        if name.endswith(SHIPPED_CONTEXTS["train"])
+    ]
+    assert ("vsenvs/CableRobot-v1", "SB3 PPO (trained on set)") in on_set
+    jobs = protocol.make_jobs(protocol.PROTOCOLS["default"])
+    held_out = {(j.env_id, j.policy): j for j in jobs if j.condition == protocol.HELD_OUT}
+    for env_id, name in on_set:
+        one_plant = name.removesuffix(SHIPPED_CONTEXTS["train"])
+        assert one_plant in protocol.POLICIES[env_id]
+        mine, theirs = held_out[env_id, name], held_out[env_id, one_plant]
+        assert (mine.seeds, mine.env_kwargs) == (theirs.seeds, theirs.env_kwargs)
 
 
 def test_held_out_row_plays_one_test_plant_per_seed_and_logs_each_plant(tmp_path):
