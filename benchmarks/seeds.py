@@ -41,7 +41,7 @@ def seed_records(algo: str = "ppo", context: str | None = None) -> dict[str, lis
     runs: dict[str, list[dict]] = {}
     for path in sorted((context_dir(MODELS, context) / "seeds" / algo).glob("*.json")):
         record = json.loads(path.read_text())
-        if runs.get(record["env_id"]) is None:
+        if record["env_id"] not in runs:  # the shipped seed's record first
             shipped = run_dir(MODELS, record["env_id"], algo, context) / "record.json"
             runs[record["env_id"]] = [_final(json.loads(shipped.read_text()))]
         runs[record["env_id"]].append(_final(record))
@@ -57,8 +57,8 @@ def _plants(judged_on: set[str | None]) -> str:
 
 def iqm_table(groups: dict[str, dict[str, list[dict]]], reps: int = 2000) -> str:
     """Markdown: per training distribution (name -> env id -> seeds' final evaluations) and
-    seed k/n (Wilson 95 %), per environment and overall the IQM (95 % CI), each row with the
-    plants its final evaluations ran on."""
+    seed k/n (Wilson 95 %); per environment, and over the distribution's tasks where it has
+    several, the IQM (95 % CI); each row with the plants its final evaluations ran on."""
     from rliable import library, metrics
 
     from benchmarks._evaluation import wilson_interval
