@@ -16,7 +16,8 @@ import pytest
 import vsenvs
 from benchmarks import compare, protocol, report
 from benchmarks._evaluation import Job, wilson_interval
-from benchmarks.agents import SHIPPED_CONTEXTS
+from benchmarks.agents import MODELS, SHIPPED_CONTEXTS
+from vsenvs import agents
 from vsenvs.catalog import DECLARATIONS, resolve
 
 CABLE = "vsenvs/CableRobot-v1"
@@ -177,11 +178,7 @@ def test_users_policy_and_agent_run_under_the_builtin_protocol_and_stdout_is_the
     (tmp_path / "mymodule.py").write_text(
         "import controllers\n\n\ndef make(env):\n    return controllers.CableMFPT.from_env(env)\n"
     )
-    zip_path = next(
-        p
-        for p in sorted((root / "benchmarks" / "models").rglob("*.zip"))
-        if "CableRobot" in str(p) and "ppo" in str(p)
-    )
+    zip_path = agents.model_path(MODELS, "vsenvs/CableRobot-v1", "ppo")  # trained on one plant
     out = tmp_path / "out"
     run = subprocess.run(
         [sys.executable, "-m", "benchmarks", "compare", "--env", "vsenvs/CableRobot-v1"]
