@@ -20,7 +20,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import vsenvs
-from benchmarks.agents import MODELS
+from benchmarks.agents import MODELS, SHIPPED_CONTEXTS
 from vsenvs import agents, sb3zip
 
 CABLE = "vsenvs/CableRobot-v1"
@@ -29,7 +29,8 @@ NAME = "user-agent.zip"
 SHIPPED = sorted(
     (env_id, algo, path)
     for env_id in vsenvs.ENV_IDS
-    for algo, path in agents.shipped_zips(MODELS, env_id).items()
+    for context in SHIPPED_CONTEXTS  # trained on one plant, and on the "train" set
+    for algo, path in agents.shipped_zips(MODELS, env_id, context).items()
 )
 
 
