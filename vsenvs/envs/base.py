@@ -552,7 +552,7 @@ class ServoEnv(gym.Env):
         return observation, info, reading
 
 
-def checked_actions(action: Any, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+def checked_actions(action: Any, shape: tuple[int, ...] | None) -> tuple[np.ndarray, np.ndarray]:
     """``(action clipped to [-1, 1], whether it was clipped)`` for an action of ``shape`` (or a
     batch ``(N, d)``: one flag per row); ValueError if malformed (booleans, complex numbers and
     strings are not actions, not even ``"0.5"``; NaN or inf)."""
