@@ -70,6 +70,11 @@ class Job:
 class EpisodeResult:
     """What one episode measured.
 
+    ``success``: the task's tolerance was reached (``info["is_success"]``) and the episode did
+    not end in a failure (terminated off target: a lost target, a joint limit, leaving the
+    region); so a tracking episode, which success never ends, that acquires the target and
+    later loses it is a failure (its ``time_to_tolerance`` None).
+
     Errors are ``info[job.error_key]`` (a scalar the env reports, e.g. the translation error
     in m), or the norm of ``info["error_true"]`` when the job names no key; speeds are norms
     of the normalised action. ``context`` is the episode's ``info["context"]`` (the plant the
@@ -105,6 +110,7 @@ class _Recorder:
         self.actions: list[np.ndarray] = []
         self.clipped: list[bool] = []
         self.context: dict[str, float] = {}
+        self.terminated = False  # the last step ended the episode before its time limit
 
     def __call__(self, local: dict[str, Any], _globals: dict[str, Any]) -> None:
         info = local["info"]
@@ -116,6 +122,7 @@ class _Recorder:
         self.actions.append(action)
         self.clipped.append(bool(np.max(np.abs(action)) >= 1.0 - 1e-6))
         self.context = {name: float(value) for name, value in info["context"].items()}
+        self.terminated = bool(local["done"]) and not info.get("TimeLimit.truncated", False)
 
 
 def _resolve(path: str) -> Any:
@@ -187,6 +194,8 @@ def _summarise(job: Job, seed: int, period: float, rec: _Recorder) -> EpisodeRes
     actions = np.array(rec.actions)
     speeds = np.linalg.norm(actions, axis=1)
     first = next((k for k, s in enumerate(rec.success) if s), None)
+    if rec.terminated and not rec.success[-1]:  # ended by a failure, whatever came before
+        first = None
     errors = np.array(rec.errors)
     return EpisodeResult(
         env_id=job.env_id,

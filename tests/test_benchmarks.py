@@ -246,3 +246,28 @@ def test_speed_times_ppo_on_a_batch_beside_a_trivial_batch_and_single_envs():
     assert row is not None and set(row) == {"batched", "trivial", "singles"}
     assert all(rate > 0 for rate in row.values())
     assert speed.ppo_vector_row("vsenvs/CableRobot-v1", {"sensor": "position"}, 64) is None
+
+
+@pytest.mark.parametrize(
+    "on_target, ends, success",
+    [
+        ([False, True], "terminated", True),  # regulation: the episode ends at its success
+        ([False, True, False], "truncated", True),  # tracking: the time limit, target acquired
+        ([False, True, True], "terminated", True),  # ended on target (success ends it)
+        ([False, True, False], "terminated", False),  # acquired, then lost: ended by a failure
+        ([False, False], "truncated", False),  # never within tolerance
+    ],
+)
+def test_an_episode_that_ends_in_a_failure_is_not_a_success(on_target, ends, success):
+    from benchmarks._evaluation import Job, _Recorder, _summarise
+
+    recorder = _Recorder("e")
+    for k, target in enumerate(on_target):
+        done = k == len(on_target) - 1
+        info = {"e": 0.1, "is_success": target, "context": {}}
+        if done and ends == "truncated":
+            info["TimeLimit.truncated"] = True
+        recorder({"info": info, "actions": [np.zeros(2)], "i": 0, "done": done}, {})
+    episode = _summarise(Job("vsenvs/X-v1", "p", (0,), error_key="e"), 0, 0.1, recorder)
+    assert episode.success is success
+    assert (episode.time_to_tolerance is not None) is success
