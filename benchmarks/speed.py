@@ -324,7 +324,12 @@ def target_table(
         label = _row_label(key[0], dict(key[1]))
         # Without a native batch the fastest vectorization is sync's own (a ratio of 1).
         ratio = 1.0 if batched is None else batched / sync
-        why = "no native batch (docs/vector.md): copies are stepped one at a time"
+        why = (
+            "no native batch (docs/vector.md): copies are stepped one at a time"
+            if batched is None
+            else f"{1e6 / batched:.1f} us per copy-step, each copy's resets (the single "
+            "env's) included"
+        )
         checks.append((f"{label}, batched / sync at N = {n}", ratio, 10.0, True, "x", why))
     for key, r in ppo_vector.items():
         label = _row_label(key[0], dict(key[1]))
