@@ -24,6 +24,12 @@ from vsenvs.envs.target_motion import human_like_motion
 
 ID, TRACKING = "vsenvs/IBVS3D-v1", "vsenvs/IBVS3DTracking-v1"
 ATOL = 1e-12
+#: What rl_zoo3 adds to every info once imported (it patches gymnasium's TimeLimit for the
+#: whole process, so a single env made after it reports them; the batch mimics the unpatched).
+PATCHED_KEYS = ("TimeLimit.truncated", "_TimeLimit.truncated")
+#: Gymnasium's TimeLimit, which rl_zoo3's import replaces in gymnasium's namespace by a subclass
+#: that also leaves ``truncated`` false when an episode terminates on its last step.
+TIME_LIMIT = next(c for c in gym.wrappers.TimeLimit.__mro__ if c.__module__.startswith("gymnasium"))
 #: Every realism kwarg on: the sensor's noise, the channel's latency and dropout (with lost
 #: frames tolerated, so episodes go on through them), plant and sensor drawn from "test".
 REALISM = {
@@ -57,6 +63,7 @@ def assert_same(batched: Any, reference: Any, where: str = "") -> None:
     """``batched`` equals ``reference``: the same keys, shapes and dtypes; integers and
     booleans equal, floats within :data:`ATOL`."""
     if isinstance(reference, dict):
+        reference = {k: v for k, v in reference.items() if k not in PATCHED_KEYS}
         assert set(batched) == set(reference), (where, sorted(set(batched) ^ set(reference)))
         for key in reference:
             assert_same(batched[key], reference[key], f"{where}/{key}")
@@ -89,9 +96,12 @@ def pair(
     batched = gym.make_vec(
         env_id, num, vectorization_mode="vector_entry_point", autoreset_mode=mode, **kwargs
     )
-    reference = gym.make_vec(
-        env_id, num, vectorization_mode="sync", vector_kwargs={"autoreset_mode": mode}, **kwargs
-    )
+    limit = kwargs.pop("max_episode_steps", gym.spec(env_id).max_episode_steps)
+
+    def single() -> gym.Env:  # gym.make's env under Gymnasium's own TimeLimit (PATCHED_KEYS)
+        return TIME_LIMIT(gym.make(env_id, max_episode_steps=None, **kwargs).env, limit)
+
+    reference = gym.vector.SyncVectorEnv([single] * num, autoreset_mode=mode)
     return batched, reference
 
 
