@@ -128,10 +128,11 @@ def ppo_vector_row(env_id: str, kwargs: dict, steps: int) -> dict[str, float] | 
         like = batch()
     except (gym.error.Error, ValueError):
         return None
-    episode = gym.spec(env_id).max_episode_steps or 1000
+    trivial = TrivialVectorEnv(like, gym.spec(env_id).max_episode_steps or 1000)
+    like.close()  # built for its spaces only
     runs = {
         "batched": ppo_vector_rate(batch, steps),
-        "trivial": ppo_vector_rate(lambda: TrivialVectorEnv(like, episode), steps),
+        "trivial": ppo_vector_rate(lambda: trivial, steps),
         "singles": ppo_rate(lambda: gym.make(env_id, **kwargs), steps, n_envs=PPO_ENVS),
     }
     return {name: run["steps"] / run["seconds"] for name, run in runs.items()}

@@ -8,6 +8,7 @@ is pure numpy/scipy (no MuJoCo), so the controllers may use it.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -159,14 +160,16 @@ def _left_jacobian(phi: np.ndarray) -> np.ndarray:
     K = hat(phi)
     half = 0.5 * theta
     a = 0.5 if half == 0.0 else 0.5 * (math.sin(half) / half) ** 2
-    if theta < _SERIES_BELOW:
-        t2 = theta * theta
-        b = 1 / 6 + t2 * (
-            -1 / 120 + t2 * (1 / 5040 + t2 * (-1 / 362880 + t2 * (1 / 39916800 - t2 / 6227020800)))
-        )
-    else:
-        b = (theta - math.sin(theta)) / theta**3
+    b = _series(theta * theta) if theta < _SERIES_BELOW else (theta - math.sin(theta)) / theta**3
     return np.eye(3) + a * K + b * K @ K
+
+
+def _series(t2: Any) -> Any:
+    """``(t - sin t)/t^3`` by its Taylor series in ``t2 = t^2`` (six terms; a float or an
+    array of them)."""
+    return 1 / 6 + t2 * (
+        -1 / 120 + t2 * (1 / 5040 + t2 * (-1 / 362880 + t2 * (1 / 39916800 - t2 / 6227020800)))
+    )
 
 
 _SERIES_BELOW = 0.2
@@ -194,12 +197,8 @@ def _exp_se3_batch(nu: np.ndarray) -> np.ndarray:
     half = 0.5 * theta
     safe = np.where(half == 0.0, 1.0, half)
     a = np.where(half == 0.0, 0.5, 0.5 * (np.sin(safe) / safe) ** 2)
-    t2 = theta * theta
-    series = 1 / 6 + t2 * (
-        -1 / 120 + t2 * (1 / 5040 + t2 * (-1 / 362880 + t2 * (1 / 39916800 - t2 / 6227020800)))
-    )
     big = np.where(theta < _SERIES_BELOW, 1.0, theta)
-    b = np.where(theta < _SERIES_BELOW, series, (big - np.sin(big)) / big**3)
+    b = np.where(theta < _SERIES_BELOW, _series(theta * theta), (big - np.sin(big)) / big**3)
     K = np.zeros((len(nu), 3, 3))
     K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -phi[:, 2], phi[:, 1], -phi[:, 0]
     K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = phi[:, 2], -phi[:, 1], phi[:, 0]

@@ -67,10 +67,12 @@ def transform_points(T_a_b: np.ndarray, points_b: np.ndarray) -> np.ndarray:
         raise ValueError(f"T_a_b must be a finite 4x4 transform, got shape {T.shape}")
     if T.ndim == 2:
         points = _finite(points_b, 3, "points_b")
-        return points @ T[:3, :3].T + T[:3, 3]
-    points = np.asarray(points_b, dtype=float)
-    if points.shape[:-2] != T.shape[:-2] or points.shape[-1] != 3:
-        raise ValueError(f"points_b must have shape {T.shape[:-2]} + (N, 3), got {points.shape}")
+    else:
+        points = np.asarray(points_b, dtype=float)
+        if points.shape[:-2] != T.shape[:-2] or points.shape[-1] != 3:
+            raise ValueError(
+                f"points_b must have shape {T.shape[:-2]} + (N, 3), got {points.shape}"
+            )
     return points @ np.swapaxes(T[..., :3, :3], -1, -2) + T[..., None, :3, 3]
 
 

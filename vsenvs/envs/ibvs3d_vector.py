@@ -75,7 +75,10 @@ class IBVS3DVectorEnv(BatchedServoEnv):
         self.context_observed = np.zeros((N, len(names)), dtype=np.float32)
         self._noise: list[np.random.Generator | None] = [None] * N
         self.channel = BatchChannel(N, env.realism, env._enough_points, (n, 3), (n,))
-        self.limits = np.array(env.plant.nominal)  # the ideal device's (v^M, w^M), fixed
+        # The ideal device's (v^M, w^M), fixed: the info rows and the observed float32 ones.
+        self.limits = np.tile(np.array(env.plant.nominal), (N, 1))
+        self._limits32 = self.limits.astype(np.float32)
+        self._target32 = np.zeros((N, 3 * n), dtype=np.float32)  # each copy's observed goal
 
     def _load(self, i: int) -> None:
         env = self.copies[i]
@@ -83,6 +86,7 @@ class IBVS3DVectorEnv(BatchedServoEnv):
         self.T_world_camera[i] = env.plant.T_world_camera
         self.world_points[i] = env._world_points
         self.goal_features[i] = env.goal_features
+        self._target32[i] = env._target32
         self.seen_as[i] = env.point_camera._seen_as
         self.depth_noise[i] = env.point_camera.depth_noise
         for name, value in (env.context or {}).items():
@@ -110,11 +114,10 @@ class IBVS3DVectorEnv(BatchedServoEnv):
             s, held, env.target_features, self.goal_features
         )
         success = e_M_true < env.success_tolerance
-        limits = np.tile(self.limits, (N, 1))
         observation = {
             "features": held.reshape(N, -1),
-            "target": self.goal_features.reshape(N, -1).astype(np.float32),
-            "velocity_limits": limits.astype(np.float32),
+            "target": self._target32.copy(),
+            "velocity_limits": self._limits32.copy(),
         }
         if env.context_visible:
             observation["context"] = self.context_observed.copy()
@@ -122,7 +125,7 @@ class IBVS3DVectorEnv(BatchedServoEnv):
             "action_clipped": clipped,
             "context": {name: value.copy() for name, value in self.context.items()},
             "twist": twist,
-            "velocity_limits": limits,
+            "velocity_limits": self.limits.copy(),
             "saturated": saturated,
             "is_success": success,
             "error_true": e_true,

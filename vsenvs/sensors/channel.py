@@ -246,9 +246,10 @@ class BatchChannel:
         """Deliver the batch's frames now; ``(held values, delivered masks)`` of the frames
         taken ``latency`` ago, and the counters updated."""
         seen = np.array(seen, dtype=bool)
-        for i, rng in enumerate(self.dropout_rngs):
-            if rng is not None and dropped(rng, self.realism.dropout):
-                seen[i] = False
+        if self.realism.dropout > 0:  # no draws without dropout, as dropped() makes none
+            for i, rng in enumerate(self.dropout_rngs):
+                if rng is not None and dropped(rng, self.realism.dropout):
+                    seen[i] = False
         if self.realism.latency_steps:
             head = self._head
             value, self._values[:, head] = self._values[:, head].copy(), value
