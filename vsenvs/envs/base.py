@@ -301,8 +301,8 @@ class ServoEnv(gym.Env):
     streams: Streams | None = None
 
     @property
-    def _spawned(self) -> Streams:
-        """:attr:`streams` for the hooks a reset calls after spawning them."""
+    def spawned(self) -> Streams:
+        """:attr:`streams`, for what runs after a reset spawned them (the hooks, a batch)."""
         if self.streams is None:
             raise RuntimeError(f"{type(self).__name__}: no random streams before reset()")
         return self.streams
@@ -422,7 +422,8 @@ class ServoEnv(gym.Env):
                 f"{type(self).__name__} reads back context features {tuple(self.context)}, "
                 f"its space has {self.context_space.names}"
             )
-        self._context_observed = self.context_space.normalise(self.context)
+        #: The normalised context ``context_visible`` appends to the observation.
+        self.context_observation = self.context_space.normalise(self.context)
         info["context"] = dict(self.context)
         initial = self._initial_measurement()
         streams = self.streams
@@ -531,8 +532,8 @@ class ServoEnv(gym.Env):
         if not self.context_visible:
             return observation
         if isinstance(observation, dict):
-            return {**observation, "context": self._context_observed}
-        return np.concatenate([observation, self._context_observed])
+            return {**observation, "context": self.context_observation}
+        return np.concatenate([observation, self.context_observation])
 
     _REQUIRED_INFO = ("is_success", "error_true", "error_measured", "saturated")
 

@@ -223,7 +223,7 @@ class BoardArmEnv(ServoEnv):
             )
 
         def candidate() -> np.ndarray | None:  # the joints of a visible, reachable start
-            E0 = random_displacement(self._spawned.start, *self.start_displacement)
+            E0 = random_displacement(self.spawned.start, *self.start_displacement)
             T_c_o = inverse(E0) @ self.T_cstar_o  # E = T^{c*}_c = T^{c*}_o (T^c_o)^{-1}
             if not self.fully_visible(T_c_o):
                 return None

@@ -345,7 +345,7 @@ class CableRobotEnv(ServoEnv):
     # -- the task ------------------------------------------------------------------------------
     def _start_episode(self, options: dict[str, Any] | None) -> dict[str, Any]:
         del options
-        rng = self._spawned.context
+        rng = self.spawned.context
         motors = random_motors(rng) if isinstance(self._motors, str) else self._motors
         self.plant.set_motors(motors)
         if self._context_radii is not None:  # a context wins over the pulley_radii kwarg
@@ -396,7 +396,7 @@ class CableRobotEnv(ServoEnv):
     def _point(self, choice: np.ndarray | str, name: str) -> np.ndarray:
         """A given point checked against the valid region, or one drawn inside it."""
         if isinstance(choice, str):
-            return random_point(self._spawned.start, self.plant.motors, self.region_margin)
+            return random_point(self.spawned.start, self.plant.motors, self.region_margin)
         return _inside_region(choice, name, self.plant.motors)
 
 

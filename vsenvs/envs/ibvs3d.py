@@ -310,7 +310,7 @@ class IBVS3DEnv(ServoEnv):
             self.point_camera,
             scale,
             control_period,
-            self._enough_points,
+            self.enough_points,
             max_lost_frames=max_lost_frames,
             **kwargs,
         )
@@ -323,7 +323,8 @@ class IBVS3DEnv(ServoEnv):
             }
         )
         self._object_pose = self.T_goal.copy()
-        self._world_points = transform_points(self._object_pose, self.target_features)
+        #: The object's points in the world frame (n, 3), m.
+        self.world_points = transform_points(self._object_pose, self.target_features)
         self._teach()
 
     def _teach(self) -> None:
@@ -332,7 +333,8 @@ class IBVS3DEnv(ServoEnv):
         Taught again whenever a context changes the camera model."""
         s_star = self.target_features
         self.goal_features = self.point_camera.taught(s_star) if self.goal == "taught" else s_star
-        self._target32 = self.goal_features.ravel().astype(np.float32)
+        #: The observation's ``target`` entry: the goal points, flattened, float32.
+        self.target_observed = self.goal_features.ravel().astype(np.float32)
 
     @property
     def camera_sensor(self) -> PointCamera:
@@ -341,7 +343,7 @@ class IBVS3DEnv(ServoEnv):
     # -- named quantities (docs/paper002.md §3.1) ----------------------------------------------
     def true_features(self) -> np.ndarray:
         """``s`` (n, 3): the true points in the current camera frame (m)."""
-        return transform_points(inverse(self.plant.T_world_camera), self._world_points)
+        return transform_points(inverse(self.plant.T_world_camera), self.world_points)
 
     def _frame_features(self) -> np.ndarray:
         """:meth:`true_features` once per frame, shared by the sensor and the observation
@@ -352,7 +354,7 @@ class IBVS3DEnv(ServoEnv):
         """Put the object at ``offset`` (4x4) in the goal camera frame (the identity: where
         its points are ``s*`` from the goal pose)."""
         self._object_pose = self.T_goal @ offset
-        self._world_points = transform_points(self._object_pose, self.target_features)
+        self.world_points = transform_points(self._object_pose, self.target_features)
         self.sim.set_mocap_pose(OBJECT, self._object_pose)
         self.sim.kinematics()
 
@@ -421,7 +423,7 @@ class IBVS3DEnv(ServoEnv):
         limits = self.plant.velocity_limits()
         observation = {  # projected onto the Box by the template (and the goal variant)
             "features": reading.value.ravel(),
-            "target": self._target32,
+            "target": self.target_observed,
             "velocity_limits": np.array(limits, dtype=np.float32),
         }
         info = {
@@ -449,7 +451,7 @@ class IBVS3DEnv(ServoEnv):
         )
 
     def _draw_start(self) -> tuple[np.ndarray, np.ndarray]:
-        rng = self._spawned.start
+        rng = self.spawned.start
         theta = self.initial_rotation_deg
         theta = rng.uniform(5.0, 30.0) if theta is None else theta
         axis = self.initial_axis
@@ -462,7 +464,7 @@ class IBVS3DEnv(ServoEnv):
             p0 = direction / np.linalg.norm(direction) * rng.uniform(0.02, 0.08)
         return exp_so3(np.deg2rad(theta) * axis), np.array(p0, dtype=float)
 
-    def _enough_points(self, seen: np.ndarray) -> Any:
+    def enough_points(self, seen: np.ndarray) -> Any:
         """Whether a frame's mask ``(n,)`` (or ``(N, n)``: one per copy) counts as a detection."""
         return np.sum(seen, axis=-1) >= self.min_visible_points
 

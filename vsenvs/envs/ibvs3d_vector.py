@@ -74,25 +74,25 @@ class IBVS3DVectorEnv(BatchedServoEnv):
         self.context = {name: np.zeros(N) for name in names}
         self.context_observed = np.zeros((N, len(names)), dtype=np.float32)
         self._noise: list[np.random.Generator | None] = [None] * N
-        self.channel = BatchChannel(N, env.realism, env._enough_points, (n, 3), (n,))
+        self.channel = BatchChannel(N, env.realism, env.enough_points, (n, 3), (n,))
         # The ideal device's (v^M, w^M), fixed: the info rows and the observed float32 ones.
         self.limits = np.tile(np.array(env.plant.nominal), (N, 1))
         self._limits32 = self.limits.astype(np.float32)
-        self._target32 = np.zeros((N, 3 * n), dtype=np.float32)  # each copy's observed goal
+        self.target_observed = np.zeros((N, 3 * n), dtype=np.float32)  # each copy's observed goal
 
     def _load(self, i: int) -> None:
         env = self.copies[i]
-        streams = env._spawned
+        streams = env.spawned
         self.T_world_camera[i] = env.plant.T_world_camera
-        self.world_points[i] = env._world_points
+        self.world_points[i] = env.world_points
         self.goal_features[i] = env.goal_features
-        self._target32[i] = env._target32
-        self.seen_as[i] = env.point_camera._seen_as
+        self.target_observed[i] = env.target_observed
+        self.seen_as[i] = env.point_camera.seen_as
         self.depth_noise[i] = env.point_camera.depth_noise
         for name, value in (env.context or {}).items():
             self.context[name][i] = value
         if env.context_visible:
-            self.context_observed[i] = env._context_observed
+            self.context_observed[i] = env.context_observation
         self._noise[i] = streams.noise
         self.channel.load(i, env.channel, streams.dropout)
 
@@ -116,7 +116,7 @@ class IBVS3DVectorEnv(BatchedServoEnv):
         success = e_M_true < env.success_tolerance
         observation = {
             "features": held.reshape(N, -1),
-            "target": self._target32.copy(),
+            "target": self.target_observed.copy(),
             "velocity_limits": self._limits32.copy(),
         }
         if env.context_visible:
@@ -160,7 +160,7 @@ class IBVS3DTrackingVectorEnv(IBVS3DVectorEnv):
         super()._load(i)
         motion = self.copies[i].disturbance
         assert isinstance(motion, ScriptedObjectMotion)
-        self.time[i] = motion._time
+        self.time[i] = motion.time
 
     def _move_object(self) -> None:
         env = self.copies[0]

@@ -339,8 +339,8 @@ class PBVSArmEnv(BoardArmEnv):
         if not isinstance(self._hand_eye_spec, str):
             return self._hand_eye_spec
         (a_lo, a_hi), (t_lo, t_hi) = self.hand_eye_bounds
-        x, y, z = self._spawned.context.uniform(t_lo, t_hi, 3)
-        alpha, beta, gamma = self._spawned.context.uniform(a_lo, a_hi, 3)
+        x, y, z = self.spawned.context.uniform(t_lo, t_hi, 3)
+        alpha, beta, gamma = self.spawned.context.uniform(a_lo, a_hi, 3)
         return hand_eye_transform(x, y, z, alpha, beta, gamma)
 
     def _measure(self, rng: np.random.Generator) -> Measurement:

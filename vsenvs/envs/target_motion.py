@@ -68,18 +68,19 @@ class ScriptedObjectMotion:
         a = validate.entries("motion_amplitude", amplitude, MOTION_AMPLITUDE)
         self.amplitude = (float(a[0]), float(a[1]))
         self.speed = MOTION_SPEED.real("motion_speed", speed)
-        self._time = 0.0
+        #: The episode's time (s), accumulated one control period per step.
+        self.time = 0.0
 
     def start(self, env: Any, rng: np.random.Generator) -> dict[str, Any]:
         del rng
-        self._time = 0.0
+        self.time = 0.0
         return {}
 
     def advance(self, env: Any, rng: np.random.Generator) -> dict[str, Any]:
         del rng
-        self._time += env.control_period
+        self.time += env.control_period
         centre = env.target_features.mean(axis=0)
-        env.place_object(human_like_motion(self._time, centre, self.amplitude, self.speed))
+        env.place_object(human_like_motion(self.time, centre, self.amplitude, self.speed))
         return {}
 
 

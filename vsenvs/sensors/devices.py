@@ -176,12 +176,13 @@ class PointCamera(CameraSensor):
     def set_intrinsics_error(self, error: float | np.ndarray) -> None:
         """As :meth:`CameraSensor.set_intrinsics_error`, refreshing the cached ``K'^-1 K``."""
         super().set_intrinsics_error(error)
-        self._seen_as = self.camera.seen_as(self.perceived)
+        #: ``K'^-1 K`` (3x3): how the perceived camera model sees a true point.
+        self.seen_as = self.camera.seen_as(self.perceived)
 
     def taught(self, points: np.ndarray) -> np.ndarray:
         """What the sensor reports of ``points`` (n, 3, cv frame, m) without noise ("teach by
         showing"): ``K'^-1 K`` applied, so the camera model's error is taught."""
-        return points @ self._seen_as.T
+        return points @ self.seen_as.T
 
     def in_view(self, points: np.ndarray) -> np.ndarray:
         """Mask ``(n,)`` of the points (cv frame, m) in front of the camera and in the image."""
@@ -196,7 +197,7 @@ class PointCamera(CameraSensor):
         s = self.true_points()
         seen = self.in_view(s) if self.check_visibility else np.ones(len(s), dtype=bool)
         return Measurement(
-            perceived_points(s, depth_scale(rng, self.depth_noise, len(s)), self._seen_as), seen
+            perceived_points(s, depth_scale(rng, self.depth_noise, len(s)), self.seen_as), seen
         )
 
 
