@@ -22,7 +22,7 @@ import sys
 import threading
 import time
 import warnings
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
 from multiprocessing import get_context
@@ -39,6 +39,7 @@ from tqdm import tqdm
 
 import vsenvs  # noqa: F401  (registers the environment IDs, also in worker processes)
 from benchmarks._ray import ray_map
+from vsenvs.catalog import DECLARATIONS, SUCCESS_RULES
 
 PolicyFactory = Callable[[gym.Env], Any]
 
@@ -70,10 +71,12 @@ class Job:
 class EpisodeResult:
     """What one episode measured.
 
-    ``success``: the task's tolerance was reached (``info["is_success"]``) and the episode did
-    not end in a failure (terminated off target: a lost target, a joint limit, leaving the
-    region); so a tracking episode, which success never ends, that acquires the target and
-    later loses it is a failure (its ``time_to_tolerance`` None).
+    ``success``: under the task's rule (:func:`episode_success`): the tolerance was reached
+    (``info["is_success"]``), or for a task whose target keeps moving (``"held"``) it was
+    still on target at the last step, and the episode did not end in a failure (terminated
+    off target: a lost target, a joint limit, leaving the region); so a tracking episode,
+    which success never ends, that acquires the target and later loses it is a failure (its
+    ``time_to_tolerance``, the first step on target, None).
 
     Errors are ``info[job.error_key]`` (a scalar the env reports, e.g. the translation error
     in m), or the norm of ``info["error_true"]`` when the job names no key; speeds are norms
@@ -193,9 +196,7 @@ def run_job(job: Job) -> list[EpisodeResult]:
 def _summarise(job: Job, seed: int, period: float, rec: _Recorder) -> EpisodeResult:
     actions = np.array(rec.actions)
     speeds = np.linalg.norm(actions, axis=1)
-    first = next((k for k, s in enumerate(rec.success) if s), None)
-    if rec.terminated and not rec.success[-1]:  # ended by a failure, whatever came before
-        first = None
+    first = episode_success(DECLARATIONS[job.env_id].task.success, rec.success, rec.terminated)
     errors = np.array(rec.errors)
     return EpisodeResult(
         env_id=job.env_id,
@@ -215,6 +216,22 @@ def _summarise(job: Job, seed: int, period: float, rec: _Recorder) -> EpisodeRes
         context=rec.context,
         trace=rec.errors,
     )
+
+
+def episode_success(rule: str, on_target: Sequence[bool], terminated: bool) -> int | None:
+    """The first step on target of an episode that is a success under ``rule``
+    (:attr:`vsenvs.catalog.Declaration.success`), None for one that is not.
+
+    ``on_target`` is ``info["is_success"]`` of each step; ``terminated``, that the episode
+    ended before its time limit. Ending off target before the time limit is a failure,
+    whatever came before; ``"reached"`` then asks for a step on target, ``"held"`` for the
+    last one.
+    """
+    if rule not in SUCCESS_RULES:
+        raise ValueError(f"rule must be one of {SUCCESS_RULES}, got {rule!r}")
+    if not on_target or (terminated or rule == "held") and not on_target[-1]:
+        return None
+    return next((k for k, hit in enumerate(on_target) if hit), None)
 
 
 def iter_jobs(
@@ -254,10 +271,20 @@ def run_jobs(
 _PR_SET_PDEATHSIG = 1
 
 
+def _start_worker(parent: int) -> None:
+    """Worker initializer: one torch thread (the workers are the parallelism: a second
+    thread per agent only contends with the other workers' cores), and the end of this
+    process with ``parent``'s."""
+    import torch  # already imported, by stable_baselines3
+
+    torch.set_num_threads(1)
+    _die_with_parent(parent)
+
+
 def _die_with_parent(parent: int) -> None:
-    """Worker initializer: end this process when ``parent`` ends, even by SIGKILL (which leaves
-    no chance to stop the workers): Linux's ``PR_SET_PDEATHSIG``, elsewhere a thread that
-    watches ``os.getppid()``."""
+    """End this process when ``parent`` ends, even by SIGKILL (which leaves no chance to stop
+    the workers): Linux's ``PR_SET_PDEATHSIG``, elsewhere a thread that watches
+    ``os.getppid()``."""
     linux = sys.platform.startswith("linux")
     if not (linux and ctypes.CDLL(None).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL) == 0):
         threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
@@ -281,7 +308,7 @@ def _run_on_pool(jobs: list[Job], workers: int) -> Iterator[tuple[int, list[Epis
         pool = ProcessPoolExecutor(
             workers,
             mp_context=get_context("spawn"),
-            initializer=_die_with_parent,
+            initializer=_start_worker,
             initargs=(os.getpid(),),
         )
         pending = {pool.submit(run_job, job): n for n, job in enumerate(jobs)}

@@ -214,12 +214,17 @@ def markdown_table(results: list[EpisodeResult]) -> str:
             f"| {med['path_length']:.3g} | {med['peak_speed']:.2f} | {med['mean_speed']:.2f} "
             f"| {med['saturation']:.0%} |"
         )
+    held = ", ".join(
+        d.id.removeprefix("vsenvs/") for d in DECLARATIONS.values() if d.success == "held"
+    )
     legend = (
         "\nHeld-out plants: one episode per seed, each on its own plant drawn from "
         'the task\'s held-out set (context="test", docs/contexts.md; the plant is each '
         "episode's context in the JSON); the other rows are fixed plants. "
-        "Success: the tolerance was reached (Wilson 95 % interval); time to tolerance: over "
-        "the successful episodes. Final error: the env's "
+        "Success (Wilson 95 % interval): the tolerance was reached, and for a target that "
+        f"keeps moving ({held}) still held at the last step, in an "
+        "episode that did not end in a failure; time to tolerance: the first step on target, "
+        "over the successful episodes. Final error: the env's "
         "translation error (PBVS), e_M (IBVS) or ‖e‖ (cable), in m, or the largest corner error "
         "in px (IBVS2DArm), at the last step. Effort: "
         "Σ‖a‖²·T over the episode, a the normalised action; path: Σ|Δ error| (m); "

@@ -249,25 +249,60 @@ def test_speed_times_ppo_on_a_batch_beside_a_trivial_batch_and_single_envs():
 
 
 @pytest.mark.parametrize(
-    "on_target, ends, success",
+    "on_target, ends, reached, held",
     [
-        ([False, True], "terminated", True),  # regulation: the episode ends at its success
-        ([False, True, False], "truncated", True),  # tracking: the time limit, target acquired
-        ([False, True, True], "terminated", True),  # ended on target (success ends it)
-        ([False, True, False], "terminated", False),  # acquired, then lost: ended by a failure
-        ([False, False], "truncated", False),  # never within tolerance
+        ([False, True], "terminated", True, True),  # regulation: the episode ends at its success
+        ([False, True, False], "truncated", True, False),  # acquired, off target at the limit
+        ([False, True, True], "truncated", True, True),  # acquired and kept to the time limit
+        ([True, False, True], "truncated", True, True),  # lost on the way, on target at the end
+        ([False, True, True], "terminated", True, True),  # ended on target (success ends it)
+        ([False, True, False], "terminated", False, False),  # acquired, then lost: a failure
+        ([False, False], "truncated", False, False),  # never within tolerance
+        ([], "truncated", False, False),  # no step
     ],
 )
-def test_an_episode_that_ends_in_a_failure_is_not_a_success(on_target, ends, success):
+def test_an_episode_is_a_success_under_its_task_rule(on_target, ends, reached, held):
+    from benchmarks._evaluation import episode_success
+
+    first = next((k for k, hit in enumerate(on_target) if hit), None)
+    for rule, success in (("reached", reached), ("held", held)):
+        step = episode_success(rule, on_target, ends == "terminated")
+        assert step == (first if success else None), rule
+    with pytest.raises(ValueError, match="rule must be one of"):
+        episode_success("once", on_target, False)
+
+
+@pytest.mark.parametrize(
+    "env_id, on_target, success",
+    [
+        ("vsenvs/CableRobotTracking-v1", [True, True, False], False),  # "held": kept, then lost
+        ("vsenvs/CableRobotTracking-v1", [False, True, True], True),
+        ("vsenvs/PBVSArmTracking-v1", [True, True, False], True),  # "reached": the board moves
+    ],
+)
+def test_the_comparison_judges_an_episode_by_its_task_rule(env_id, on_target, success):
     from benchmarks._evaluation import Job, _Recorder, _summarise
 
     recorder = _Recorder("e")
     for k, target in enumerate(on_target):
         done = k == len(on_target) - 1
-        info = {"e": 0.1, "is_success": target, "context": {}}
-        if done and ends == "truncated":
-            info["TimeLimit.truncated"] = True
+        info = {"e": 0.1, "is_success": target, "context": {}, "TimeLimit.truncated": done}
         recorder({"info": info, "actions": [np.zeros(2)], "i": 0, "done": done}, {})
-    episode = _summarise(Job("vsenvs/X-v1", "p", (0,), error_key="e"), 0, 0.1, recorder)
+    episode = _summarise(Job(env_id, "p", (0,), error_key="e"), 0, 0.1, recorder)
     assert episode.success is success
     assert (episode.time_to_tolerance is not None) is success
+
+
+def test_a_declaration_with_an_unknown_success_rule_is_refused():
+    from vsenvs.catalog import DECLARATIONS, declare
+
+    fields = {
+        "entry_point": "m:f",
+        "max_episode_steps": 1,
+        "paper": "",
+        "summary": "",
+        "noise_off": {},
+    }
+    with pytest.raises(ValueError, match="success must be one of"):
+        declare(id="vsenvs/Nowhere-v1", kind="tracking", success="once", **fields)
+    assert "vsenvs/Nowhere-v1" not in DECLARATIONS

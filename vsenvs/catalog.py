@@ -24,11 +24,14 @@ __all__ = [
     "Condition",
     "Declaration",
     "PolicySpec",
+    "SUCCESS_RULES",
     "declare",
     "environment_table",
     "resolve",
 ]
 
+#: The rules of :attr:`Declaration.success`.
+SUCCESS_RULES = ("reached", "held")
 #: The one-period action delay every task's comparison includes (a wrapper, not a kwarg).
 LATENCY = "vsenvs.wrappers:ActionLatency"
 
@@ -100,6 +103,13 @@ class Declaration:
         key_feature: ``"module:attribute"`` of the :class:`~vsenvs.contexts.Derived` feature of
             the context that matters most for the task's policies: the x axis of its held-out
             plot (``python -m benchmarks results``; a goal variant is drawn in its task's).
+        success: what makes an episode a success (one of :data:`SUCCESS_RULES`), for every
+            judge of the task (``compare``, the agents' evaluations, ``robust``):
+            ``"reached"``, the tolerance was reached at some step (regulation; the PBVS
+            tracking task, whose board moves as soon as it is reached); ``"held"``, on target
+            at the episode's last step (a target that keeps moving has to be kept, not just
+            met once). Under both an episode that ends in a failure (terminated off target)
+            is not a success.
     """
 
     id: str
@@ -120,6 +130,7 @@ class Declaration:
     kwargs: Mapping[str, Any] = field(default_factory=dict)
     vector_entry_point: str | None = None
     key_feature: str | None = None
+    success: str = "reached"
 
     @property
     def task(self) -> Declaration:
@@ -138,6 +149,10 @@ def declare(**fields: Any) -> Declaration:
         raise ValueError(f"{declaration.id} is declared twice")
     if declaration.kind not in ("regulation", "tracking", "goal"):
         raise ValueError(f"{declaration.id}: unknown kind {declaration.kind!r}")
+    if declaration.success not in SUCCESS_RULES:
+        raise ValueError(
+            f"{declaration.id}: success must be one of {SUCCESS_RULES}, got {declaration.success!r}"
+        )
     DECLARATIONS[declaration.id] = declaration
     return declaration
 
@@ -240,6 +255,7 @@ declare(
     conditions={"radii 8/10/12 mm": Condition({"pulley_radii": (0.008, 0.010, 0.012)})},
     speed=(({"sensor": "position"}, False),),
     key_feature=_PULLEY_RADIUS_B,
+    success="held",  # the ball starts on the reference: reaching it says nothing
 )
 
 # -- paper 002: sampled-data IBVS with 3-D features --------------------------------------------
@@ -298,6 +314,7 @@ declare(
     speed=((_IDEAL, False),),
     vector_entry_point="vsenvs.envs.ibvs3d_vector:IBVS3DTrackingVectorEnv",
     key_feature=_INTRINSICS_ERROR,
+    success="held",
 )
 
 # -- classical 2-D IBVS on the rig of paper 000 -------------------------------------------------
