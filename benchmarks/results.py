@@ -272,7 +272,7 @@ def summary(compare: dict[str, Any], robust: dict[str, Any]) -> str:
         "",
         f'Each policy on {len(plants)} plants drawn from each task\'s `"test"` contexts '
         "(one episode each, seeds 0 to K-1), beside its nominal episodes and the worst plant "
-        "`benchmarks robust` found in the context box (classical laws).",
+        "`benchmarks robust` found in the context box (regulation tasks).",
     ]
     for env_id, policies in rows.items():
         tracking = DECLARATIONS[env_id].task.kind == "tracking"

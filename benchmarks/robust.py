@@ -1,6 +1,7 @@
 """``python -m benchmarks robust``: the worst plant of the context box per policy, and its envelope.
 
-For each policy (default: the classical laws of the regulation tasks) a search over the task's
+For each policy (default: the classical laws and the shipped SB3 agents of the regulation tasks,
+the agents trained on one plant and on the ``"train"`` set alike) a search over the task's
 context box (docs/contexts.md) looks for the plant on which one seeded episode takes longest to
 reach the tolerance: SciPy's ``differential_evolution`` over the box normalised to [-1, 1]
 (``seed`` = ``--seed``, ``polish=False``), its population and generations set so that at most
@@ -55,7 +56,7 @@ from benchmarks._provenance import provenance
 from benchmarks.worst_case import FAIL_PENALTY, Episode, Search, env_kwargs, search
 from vsenvs.catalog import DECLARATIONS
 
-#: Episodes per policy by default: the default run (7 laws) takes a few minutes on 2 cores.
+#: Episodes per policy by default (each search also ends when its population scores the same).
 DEFAULT_BUDGET = 40
 #: IDs the command searches: every ID with classical policies (the goal variants have none).
 SEARCHABLE = tuple(d.id for d in DECLARATIONS.values() if d.policies)
@@ -66,17 +67,14 @@ REGULATION = tuple(d.id for d in DECLARATIONS.values() if d.policies and d.kind 
 # -- policies ----------------------------------------------------------------------------------
 def policies_of(env_id: str, names: list[str] | None) -> dict[str, Callable[[gym.Env], Any]]:
     """``env_id``'s policies named in ``names`` (classical laws of the catalog, or shipped SB3
-    agents), or all its classical laws."""
+    agents), or all of them: its classical laws, then its shipped agents."""
     laws = {n: spec.build for n, spec in DECLARATIONS[env_id].policies.items()}
-    if names is None:
-        return laws
-    chosen = {n: laws[n] for n in names if n in laws}
-    if any(n not in laws for n in names):
-        from benchmarks.agents import shipped_agents  # SB3 and torch only when asked for
+    if names is not None and all(n in laws for n in names):
+        return {n: laws[n] for n in names}
+    from benchmarks.agents import shipped_agents  # SB3 and torch only when asked for
 
-        agents = shipped_agents(env_id)
-        chosen |= {n: agents[n] for n in names if n in agents}
-    return chosen
+    every = laws | shipped_agents(env_id)
+    return every if names is None else {n: every[n] for n in names if n in every}
 
 
 # -- output ------------------------------------------------------------------------------------
@@ -115,7 +113,8 @@ def table(searches: list[Search], seed: int) -> str:
     lines += [
         "",
         f"Replay a worst case: `env = gym.make(ID, context=CONTEXT, **KWARGS)`, "
-        f"`env.reset(seed={seed})`, the policy from `ID`'s catalog entry; KWARGS:",
+        f"`env.reset(seed={seed})`, the policy from `ID`'s catalog entry or its shipped agent "
+        "(`benchmarks.agents.shipped_agents`); KWARGS:",
         "",
         *(f"* {env_id}: `{k}`" for env_id, k in kwargs),
     ]
@@ -166,7 +165,7 @@ def main(argv: list[str]) -> int:
         default=None,
         metavar="NAME",
         help="policies to search, by their catalog or shipped-agent name (default: every "
-        "classical law of each ID)",
+        "classical law and shipped agent of each ID)",
     )
     parser.add_argument(
         "--budget",

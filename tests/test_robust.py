@@ -118,3 +118,15 @@ def test_the_counter_stops_a_search_planned_beyond_its_budget(monkeypatch):
     law = DECLARATIONS["vsenvs/CableRobot-v1"].policies["CableMFPT"].build
     found = worst_case.search("vsenvs/CableRobot-v1", "CableMFPT", law, 7, 0)
     assert len(found.episodes) == 7 and found.quiet is not None
+
+
+def test_by_default_every_classical_law_and_shipped_agent_is_searched():
+    from benchmarks.agents import shipped_agents
+
+    for env_id in robust.REGULATION:
+        plan = robust.policies_of(env_id, None)
+        laws, agents = list(DECLARATIONS[env_id].policies), list(shipped_agents(env_id))
+        assert list(plan) == laws + agents
+    assert "SB3 PPO (trained on set)" in robust.policies_of("vsenvs/IBVS3D-v1", None)
+    chosen = robust.policies_of("vsenvs/IBVS3D-v1", ["SB3 PPO", "Lyapunov gain (Prop. 3)"])
+    assert list(chosen) == ["SB3 PPO", "Lyapunov gain (Prop. 3)"]
