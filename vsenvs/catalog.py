@@ -253,6 +253,7 @@ declare(
         "CableMFPT (gamma=800)": PolicySpec("controllers:CableMFPT.from_env", {"gamma": 800.0}),
     },
     conditions={"radii 8/10/12 mm": Condition({"pulley_radii": (0.008, 0.010, 0.012)})},
+    train_kwargs={"sensor": "position"},
     speed=(({"sensor": "position"}, False),),
     key_feature=_PULLEY_RADIUS_B,
     success="held",  # the ball starts on the reference: reaching it says nothing

@@ -6,7 +6,7 @@
 # the Scaled*Policy classes (vsenvs/agents.py) scale them inside the policy, so the shipped
 # zip is the whole policy. Evaluation uses the registered defaults (train.py's EVAL_KWARGS).
 
-vsenvs/CableRobot-v1:
+vsenvs/CableRobot-v1: &cable
   n_timesteps: !!float 2e5
   policy: 'vsenvs.agents.ScaledPPOPolicy'
   env_kwargs:
@@ -77,7 +77,8 @@ vsenvs/PBVSArm-v1: &pbvs
   policy_kwargs: "dict(observation_scale=10.0, log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
 
 # The tracking variants: the regulation entries, with the moving target of each paper's
-# tracking experiment (PBVS: a new board displacement whenever the tolerance is met).
+# tracking experiment (PBVS: a new board displacement whenever the tolerance is met; the cable
+# robot: the reference on its circle, from random starts so that acquiring it is learnt too).
 vsenvs/PBVSArmTracking-v1:
   <<: *pbvs
   n_timesteps: !!float 3e5
@@ -91,3 +92,10 @@ vsenvs/IBVS3DTracking-v1:
   env_kwargs:
     robot: 'ideal'
     sensor: 'points'
+
+vsenvs/CableRobotTracking-v1:
+  <<: *cable
+  env_kwargs:
+    sensor: 'position'
+    p_start: 'random'
+    max_episode_steps: 300
