@@ -16,7 +16,7 @@ import json
 import os
 import signal
 import tempfile
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import IO, Any
 
@@ -164,8 +164,33 @@ def _drop_cut_short_line(path: Path) -> None:
             file.truncate(data.rfind(b"\n") + 1)
 
 
-def _interrupt(signum: int, _frame: Any) -> None:
-    raise KeyboardInterrupt(signal.Signals(signum).name)
+class _Interrupts:
+    """SIGINT and SIGTERM as ``KeyboardInterrupt``, held back while a finished job is logged
+    and counted (:meth:`held`): an interrupt between the two would leave a job in the log and
+    not in the final files. Python runs signal handlers in the main thread between bytecodes,
+    so the flag needs no lock."""
+
+    def __init__(self) -> None:
+        self._holding = False
+        self._pending: str | None = None
+
+    def __call__(self, signum: int, _frame: Any) -> None:
+        name = signal.Signals(signum).name
+        if self._holding:
+            self._pending = name
+        else:
+            raise KeyboardInterrupt(name)
+
+    @contextlib.contextmanager
+    def held(self) -> Iterator[None]:
+        """The body runs whole; an interrupt that came during it is raised after it."""
+        self._holding = True
+        try:
+            yield
+        finally:
+            self._holding = False
+        if self._pending is not None:
+            raise KeyboardInterrupt(self._pending)
 
 
 def run_logged(
@@ -173,23 +198,27 @@ def run_logged(
 ) -> tuple[dict[int, list[EpisodeResult]], Exception | None]:
     """Run ``jobs`` (:func:`iter_jobs`), appending each finished job's episodes to ``log``.
 
-    Ctrl-C or SIGTERM stops the run (pending jobs cancelled, running ones stopped); a failing
-    job or log write stops it too and is returned. Returns the logged episodes by job index.
+    Ctrl-C or SIGTERM stops the run (pending jobs cancelled, running ones stopped), but never
+    between logging a job and counting it; a failing job or log write stops it too and is
+    returned. Returns the logged episodes by job index.
     """
     finished: dict[int, list[EpisodeResult]] = {}
     failure = None
-    previous = signal.signal(signal.SIGTERM, _interrupt)
+    interrupts = _Interrupts()
+    previous = {s: signal.signal(s, interrupts) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         with contextlib.closing(iter_jobs(jobs, workers, ray_address)) as done:
             for n, episodes in done:
-                log.append(episodes)
-                finished[n] = episodes
+                with interrupts.held():
+                    log.append(episodes)
+                    finished[n] = episodes
     except KeyboardInterrupt:
         pass
     except Exception as error:  # a job or the log failed: what finished is still written
         failure = error
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for number, handler in previous.items():
+            signal.signal(number, handler)
     return finished, failure
 
 

@@ -93,6 +93,32 @@ def test_episodes_are_logged_as_jobs_finish_and_an_interrupted_run_is_marked(
     assert not list(tmp_path.glob(".*.tmp"))
 
 
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupt_while_a_job_is_logged_waits_until_it_is_counted(
+    tmp_path, monkeypatch, signum
+):
+    """The interrupt lands inside the log's append: the job is then both logged and among the
+    finished ones (the final files), and the next job never starts."""
+
+    class InterruptedLog(report.EpisodeLog):
+        def append(self, episodes):
+            os.kill(os.getpid(), signum)  # handled before append returns
+            super().append(episodes)
+
+    def two_jobs(jobs, workers, ray_address):
+        yield 0, [_episode("a")]
+        yield 1, [_episode("b")]
+
+    monkeypatch.setattr(report, "iter_jobs", two_jobs)
+    previous = signal.getsignal(signum)
+    with InterruptedLog(tmp_path / LOG, resume=True) as log:
+        finished, failure = report.run_logged([], log, 1, None)
+    assert failure is None and list(finished) == [0]
+    logged = [json.loads(line) for line in (tmp_path / LOG).read_text().splitlines()]
+    assert [e["policy"] for e in logged] == ["a"]
+    assert signal.getsignal(signum) == previous
+
+
 def test_a_failing_job_keeps_the_finished_ones_and_is_reported(tmp_path, monkeypatch):
     def one_then_fail(jobs, workers, ray_address):
         yield 0, [_episode(jobs[0].policy)]
