@@ -60,6 +60,7 @@ from tqdm import tqdm
 
 import vsenvs
 from benchmarks import integer_at_least, seed_set, without
+from benchmarks._evaluation import episode_success
 from benchmarks._ray import ray_map, search_path
 from benchmarks.agents import MODELS, SHIPPED_CONTEXTS, ship
 from vsenvs import agents
@@ -113,20 +114,22 @@ def final_evaluation(
     """Deterministic episodes of ``model``, one per seed, under :data:`EVAL_KWARGS` (on the
     plants of the distribution ``context`` if given, docs/contexts.md).
 
-    Returns the record's ``final`` entry: per-seed success (``info["is_success"]`` at the
-    episode's last step) and return, the success rate and the mean return.
+    Returns the record's ``final`` entry: per-seed success (on target at the episode's last
+    step, :func:`~benchmarks._evaluation.episode_success`'s ``"held"``) and return, the
+    success rate and the mean return.
     """
     env = gym.make(env_id, **EVAL_KWARGS[env_id], **({"context": context} if context else {}))
     successes, returns = [], []
     for seed in tqdm(seeds, desc="final evaluation", unit="ep"):
         observation, info = env.reset(seed=seed)
-        total, done = 0.0, False
+        total, done, on_target = 0.0, False, []
         while not done:
             action, _ = model.predict(observation, deterministic=True)
             observation, reward, terminated, truncated, info = env.step(action)
             total += reward
             done = terminated or truncated
-        successes.append(bool(info["is_success"]))
+            on_target.append(bool(info["is_success"]))
+        successes.append(episode_success("held", on_target, terminated) is not None)
         returns.append(total)
     env.close()
     return {

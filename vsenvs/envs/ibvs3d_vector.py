@@ -72,7 +72,7 @@ class IBVS3DVectorEnv(BatchedServoEnv):
         self.seen_as = np.tile(np.eye(3), (N, 1, 1))
         self.depth_noise = np.zeros(N)
         self.context = {name: np.zeros(N) for name in names}
-        self.context_observed = np.zeros((N, len(names)), dtype=np.float32)
+        self.context_observation = np.zeros((N, len(names)), dtype=np.float32)
         self._noise: list[np.random.Generator | None] = [None] * N
         self.channel = BatchChannel(N, env.realism, env.enough_points, (n, 3), (n,))
         # The ideal device's (v^M, w^M), fixed: the info rows and the observed float32 ones.
@@ -92,7 +92,7 @@ class IBVS3DVectorEnv(BatchedServoEnv):
         for name, value in (env.context or {}).items():
             self.context[name][i] = value
         if env.context_visible:
-            self.context_observed[i] = env.context_observation
+            self.context_observation[i] = env.context_observation
         self._noise[i] = streams.noise
         self.channel.load(i, env.channel, streams.dropout)
 
@@ -120,7 +120,7 @@ class IBVS3DVectorEnv(BatchedServoEnv):
             "velocity_limits": self._limits32.copy(),
         }
         if env.context_visible:
-            observation["context"] = self.context_observed.copy()
+            observation["context"] = self.context_observation.copy()
         info = {
             "action_clipped": clipped,
             "context": {name: value.copy() for name, value in self.context.items()},
