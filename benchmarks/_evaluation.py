@@ -23,9 +23,9 @@ import threading
 import time
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
-from multiprocessing import get_context
+from multiprocessing import get_context, resource_tracker
 from pathlib import Path
 from typing import Any
 
@@ -298,23 +298,37 @@ def _watch_parent(parent: int) -> None:
     os._exit(1)
 
 
-def _run_on_pool(jobs: list[Job], workers: int) -> Iterator[tuple[int, list[EpisodeResult]]]:
-    # Ctrl-C reaches the whole process group: the workers, started while SIGINT is ignored,
-    # inherit that, and the parent alone handles it by stopping them. "spawn": workers start
-    # from a fresh interpreter, whatever this process rendered (GL does not survive fork) and
-    # whatever start method the program chose.
-    handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
+@contextlib.contextmanager
+def _ctrl_c_deferred() -> Iterator[None]:
+    """SIGINT blocked in this thread for the body, then delivered if it came meanwhile.
+
+    Processes and threads started in the body inherit the block and keep it, so Ctrl-C,
+    which reaches the whole process group, never reaches them: the caller alone handles it.
+    Ignoring SIGINT instead would do that too, but would lose a Ctrl-C that came while the
+    workers started. (Starting multiprocessing's resource tracker unblocks SIGINT in its
+    caller, so it starts first.) Without POSIX signal masks (Windows), the body just runs.
+    """
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    resource_tracker.ensure_running()
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
-        pool = ProcessPoolExecutor(
-            workers,
-            mp_context=get_context("spawn"),
-            initializer=_start_worker,
-            initargs=(os.getpid(),),
-        )
-        pending = {pool.submit(run_job, job): n for n, job in enumerate(jobs)}
+        yield
     finally:
-        signal.signal(signal.SIGINT, handler)
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+
+
+def _run_on_pool(jobs: list[Job], workers: int) -> Iterator[tuple[int, list[EpisodeResult]]]:
+    # "spawn": workers start from a fresh interpreter, whatever this process rendered (GL does
+    # not survive fork) and whatever start method the program chose.
+    pool = ProcessPoolExecutor(
+        workers, mp_context=get_context("spawn"), initializer=_start_worker, initargs=(os.getpid(),)
+    )
+    pending: dict[Future[list[EpisodeResult]], int] = {}
     try:
+        with _ctrl_c_deferred():  # the workers start at the first submits
+            pending = {pool.submit(run_job, job): n for n, job in enumerate(jobs)}
         while pending:
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for future in done:

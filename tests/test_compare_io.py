@@ -16,10 +16,10 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks import compare, report
+from benchmarks import _evaluation, compare, report
 from benchmarks._evaluation import EpisodeResult
 from benchmarks._files import atomic_write
-from benchmarks.protocol import make_jobs
+from benchmarks.protocol import make_jobs, protocol_of
 from benchmarks.report import LOG
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -340,6 +340,33 @@ def test_the_workers_die_with_a_killed_compare(tmp_path):
     while any(map(_alive, children)) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert not [pid for pid in children if _alive(pid)]
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
+def test_a_ctrl_c_as_the_workers_start_stops_the_run_and_never_reaches_them(monkeypatch):
+    """Ctrl-C sent right after each worker starts (the moment CI once caught, when the run
+    then went on to the end): it stops the run, and the workers, which Ctrl-C to the
+    process group also reaches, have it blocked."""
+    masks = []
+
+    class CtrlCAtStart(_evaluation.ProcessPoolExecutor):
+        def submit(self, *args, **kwargs):
+            future = super().submit(*args, **kwargs)
+            for process in (self._processes or {}).values():
+                status = Path(f"/proc/{process.pid}/status").read_text()
+                masks.append(int(status.split("SigBlk:")[1].split()[0], 16))
+            os.kill(os.getpid(), signal.SIGINT)
+            return future
+
+    monkeypatch.setattr(_evaluation, "ProcessPoolExecutor", CtrlCAtStart)
+    jobs = make_jobs(protocol_of(envs=[CABLE], seeds=(0,)))
+    handler = signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            list(_evaluation.iter_jobs(jobs, workers=2))
+    finally:
+        signal.signal(signal.SIGINT, handler)
+    assert masks and all(mask & 1 << (signal.SIGINT - 1) for mask in masks)
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
