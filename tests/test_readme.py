@@ -19,7 +19,7 @@ def test_readme_gives_the_two_commands_ci_runs():
     text = README.read_text()
     ci = (README.parent / ".ci" / "run").read_text()
     assert "bash setup.sh && .venv/bin/python -m benchmarks compare" in text
-    test_command = "bash setup.sh && .venv/bin/python -m pytest"
+    test_command = "bash setup.sh && .venv/bin/python -m pytest -n 2"
     assert test_command in text and test_command in ci
 
 
