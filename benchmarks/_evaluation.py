@@ -22,7 +22,7 @@ import sys
 import threading
 import time
 import warnings
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
 from multiprocessing import get_context, resource_tracker
@@ -39,7 +39,7 @@ from tqdm import tqdm
 
 import vsenvs  # noqa: F401  (registers the environment IDs, also in worker processes)
 from benchmarks._ray import ray_map
-from vsenvs.catalog import DECLARATIONS, SUCCESS_RULES
+from vsenvs.catalog import DECLARATIONS, episode_success
 
 PolicyFactory = Callable[[gym.Env], Any]
 
@@ -71,12 +71,12 @@ class Job:
 class EpisodeResult:
     """What one episode measured.
 
-    ``success``: under the task's rule (:func:`episode_success`): the tolerance was reached
-    (``info["is_success"]``), or for a task whose target keeps moving (``"held"``) it was
-    still on target at the last step, and the episode did not end in a failure (terminated
-    off target: a lost target, a joint limit, leaving the region); so a tracking episode,
-    which success never ends, that acquires the target and later loses it is a failure (its
-    ``time_to_tolerance``, the first step on target, None).
+    ``success``: under the task's rule (:func:`vsenvs.catalog.episode_success`): the
+    tolerance was reached (``info["is_success"]``), or for a task whose target keeps moving
+    (``"held"``) it was still on target at the last step, and the episode did not end in a
+    failure (terminated off target: a lost target, a joint limit, leaving the region); so a
+    tracking episode, which success never ends, that acquires the target and later loses it
+    is a failure (its ``time_to_tolerance``, the first step on target, None).
 
     Errors are ``info[job.error_key]`` (a scalar the env reports, e.g. the translation error
     in m), or the norm of ``info["error_true"]`` when the job names no key; speeds are norms
@@ -216,22 +216,6 @@ def _summarise(job: Job, seed: int, period: float, rec: _Recorder) -> EpisodeRes
         context=rec.context,
         trace=rec.errors,
     )
-
-
-def episode_success(rule: str, on_target: Sequence[bool], terminated: bool) -> int | None:
-    """The first step on target of an episode that is a success under ``rule``
-    (:attr:`vsenvs.catalog.Declaration.success`), None for one that is not.
-
-    ``on_target`` is ``info["is_success"]`` of each step; ``terminated``, that the episode
-    ended before its time limit. Ending off target before the time limit is a failure,
-    whatever came before; ``"reached"`` then asks for a step on target, ``"held"`` for the
-    last one.
-    """
-    if rule not in SUCCESS_RULES:
-        raise ValueError(f"rule must be one of {SUCCESS_RULES}, got {rule!r}")
-    if not on_target or (terminated or rule == "held") and not on_target[-1]:
-        return None
-    return next((k for k, hit in enumerate(on_target) if hit), None)
 
 
 def iter_jobs(

@@ -9,8 +9,9 @@ reach the tolerance: SciPy's ``differential_evolution`` over the box normalised 
 also ends, as SciPy's does with ``tol=0``, once the whole population scores the same (e.g. every
 member fails: nothing is worse). The objective of a context is the time to tolerance (s) of the
 episode ``reset(seed=--seed)`` of ``gym.make(id, context=...)`` with the fast sensor the agents
-train on; an episode without success (time limit, or terminated without success) scores the
-time limit plus 10 % (:data:`FAIL_PENALTY`), the worst value. The first member of the initial
+train on; an episode without success (time limit, or terminated without success; on a
+tracking task that holds its target, also one off target at its last step, as ``compare``
+judges it) scores the time limit plus 10 % (:data:`FAIL_PENALTY`), the worst value. The first member of the initial
 population is the nominal plant, so the worst case found is at least as slow as the nominal
 one. Every context is rounded before it is played, so the printed dict replays the episode
 exactly.

@@ -60,7 +60,6 @@ from tqdm import tqdm
 
 import vsenvs
 from benchmarks import integer_at_least, seed_set, without
-from benchmarks._evaluation import episode_success
 from benchmarks._ray import ray_map, search_path
 from benchmarks.agents import MODELS, SHIPPED_CONTEXTS, ship
 from vsenvs import agents
@@ -75,7 +74,7 @@ from vsenvs.agents import (  # noqa: F401
     ScaledTQCPolicy,
     SuccessBonus,
 )
-from vsenvs.catalog import DECLARATIONS
+from vsenvs.catalog import DECLARATIONS, episode_success
 
 HYPERPARAMS = Path(__file__).parent / "hyperparams"
 #: Where ``train`` writes without ``--ship`` (relative to the working directory).
@@ -115,7 +114,7 @@ def final_evaluation(
     plants of the distribution ``context`` if given, docs/contexts.md).
 
     Returns the record's ``final`` entry: per-seed success (on target at the episode's last
-    step, :func:`~benchmarks._evaluation.episode_success`'s ``"held"``) and return, the
+    step, :func:`~vsenvs.catalog.episode_success`'s ``"held"``) and return, the
     success rate and the mean return.
     """
     env = gym.make(env_id, **EVAL_KWARGS[env_id], **({"context": context} if context else {}))

@@ -21,7 +21,7 @@ from tqdm import tqdm
 
 import vsenvs  # noqa: F401  (registers the IDs)
 from benchmarks.envelopes import Envelope, envelope_for
-from vsenvs.catalog import DECLARATIONS
+from vsenvs.catalog import DECLARATIONS, episode_success
 from vsenvs.contexts import ContextSpace, Feature
 
 #: A failed episode scores its time limit times ``1 + FAIL_PENALTY``: worse than any success.
@@ -64,7 +64,7 @@ class Episode:
     """One seeded episode in one context."""
 
     context: dict[str, float]
-    outcome: str  # "success", "time limit", "terminated" or "error: ..."
+    outcome: str  # "success", "time limit", "off target at the end", "terminated", "error: ..."
     steps: int
     time_to_tolerance: float | None
     objective: float
@@ -79,7 +79,9 @@ def play(
     envelope: Callable[[], Envelope] | None = None,
 ) -> Episode:
     """The episode ``reset(seed=seed)`` of ``gym.make(env_id, context=context, **env_kwargs)``
-    under ``policy``, its time to tolerance, objective and envelope."""
+    under ``policy``, its time to tolerance, objective and envelope. Its success is the task's
+    rule (:func:`vsenvs.catalog.episode_success`): a tracking task that holds its target
+    must still be on target at the last step."""
     env = gym.make(env_id, context=context, **env_kwargs(env_id))
     period = float(env.unwrapped.control_period)
     limit = env.spec.max_episode_steps * period
@@ -87,32 +89,35 @@ def play(
     obs, info = env.reset(seed=seed)
     if check:
         check.start(info)
-    state, start, steps, first, outcome = None, np.ones(1, dtype=bool), 0, None, "time limit"
+    state, start, on_target, outcome = None, np.ones(1, dtype=bool), [], "time limit"
+    terminated = False
     while True:
         try:
             action, state = policy.predict(obs, state, episode_start=start, deterministic=True)
         except (ValueError, np.linalg.LinAlgError) as error:  # e.g. a singular observation
-            outcome = f"error: {error}"
+            outcome, terminated = f"error: {error}", True
             break
         start = np.zeros(1, dtype=bool)
         obs, _, terminated, truncated, info = env.step(action)
-        steps += 1
+        on_target.append(bool(info["is_success"]))
         if check:
             check.step(info)
-        if first is None and info["is_success"]:
-            first = steps
         if terminated or truncated:
             outcome = "terminated" if terminated else outcome
             break
     env.close()
+    rule = DECLARATIONS[env_id].task.success
+    first = episode_success(rule, on_target, terminated)
     if first is not None:
         outcome = "success"
-    time_s = None if first is None else first * period
+    elif outcome == "time limit" and any(on_target):
+        outcome = "off target at the end"
+    time_s = None if first is None else (first + 1) * period
     objective = time_s if time_s is not None else limit * (1.0 + FAIL_PENALTY)
     return Episode(
         context=context,
         outcome=outcome,
-        steps=steps,
+        steps=len(on_target),
         time_to_tolerance=time_s,
         objective=objective,
         envelope=check.result(first is not None, time_s) if check else None,

@@ -262,7 +262,7 @@ def test_speed_times_ppo_on_a_batch_beside_a_trivial_batch_and_single_envs():
     ],
 )
 def test_an_episode_is_a_success_under_its_task_rule(on_target, ends, reached, held):
-    from benchmarks._evaluation import episode_success
+    from vsenvs.catalog import episode_success
 
     first = next((k for k, hit in enumerate(on_target) if hit), None)
     for rule, success in (("reached", reached), ("held", held)):

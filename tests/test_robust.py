@@ -130,3 +130,50 @@ def test_by_default_every_classical_law_and_shipped_agent_is_searched():
     assert "SB3 PPO (trained on set)" in robust.policies_of("vsenvs/IBVS3D-v1", None)
     chosen = robust.policies_of("vsenvs/IBVS3D-v1", ["SB3 PPO", "Lyapunov gain (Prop. 3)"])
     assert list(chosen) == ["SB3 PPO", "Lyapunov gain (Prop. 3)"]
+
+
+class _Scripted(gym.Wrapper):
+    """The wrapped env with ``info["is_success"]`` scripted, its episode cut at the script's
+    end: the search judges what the script says, whatever the plant does."""
+
+    def __init__(self, env: gym.Env, hits: list[bool]):
+        super().__init__(env)
+        self.hits, self.k = hits, 0
+
+    def reset(self, **kwargs):
+        self.k = 0
+        return self.env.reset(**kwargs)
+
+    def step(self, action):
+        obs, reward, _, _, info = self.env.step(action)
+        info = {**info, "is_success": self.hits[self.k]}
+        self.k += 1
+        return obs, reward, False, self.k == len(self.hits), info
+
+
+@pytest.mark.parametrize(
+    ("env_id", "hits", "outcome"),
+    [
+        ("vsenvs/CableRobot-v1", [False, True, False], "success"),
+        ("vsenvs/CableRobotTracking-v1", [False, True, False], "off target at the end"),
+        ("vsenvs/CableRobotTracking-v1", [False, True, True], "success"),
+        ("vsenvs/CableRobotTracking-v1", [False, False, False], "time limit"),
+    ],
+)
+def test_an_episode_is_judged_by_its_tasks_success_rule(env_id, hits, outcome, monkeypatch):
+    """A regulation task needs one step on target; a tracking task that holds its target
+    must still be on it at the last step (the rule compare judges by)."""
+    make = gym.make
+    monkeypatch.setattr(worst_case.gym, "make", lambda *a, **k: _Scripted(make(*a, **k), hits))
+    env = make(env_id)
+    law = DECLARATIONS[env_id].policies["CableMFPT"].build(env)
+    period = env.unwrapped.control_period
+    episode = worst_case.play(env_id, env.unwrapped.context_space.nominal(), law, 0)
+    assert episode.outcome == outcome and episode.steps == len(hits)
+    if outcome == "success":
+        assert episode.time_to_tolerance == pytest.approx(2 * period)
+        assert episode.objective == episode.time_to_tolerance
+    else:
+        assert episode.time_to_tolerance is None
+        limit = env.spec.max_episode_steps * period
+        assert episode.objective == pytest.approx(limit * (1 + worst_case.FAIL_PENALTY))

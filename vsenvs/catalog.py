@@ -15,7 +15,7 @@ and every field pickles (worker processes and Ray tasks rebuild policies from th
 from __future__ import annotations
 
 import importlib
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -26,6 +26,7 @@ __all__ = [
     "PolicySpec",
     "SUCCESS_RULES",
     "declare",
+    "episode_success",
     "environment_table",
     "resolve",
 ]
@@ -34,6 +35,22 @@ __all__ = [
 SUCCESS_RULES = ("reached", "held")
 #: The one-period action delay every task's comparison includes (a wrapper, not a kwarg).
 LATENCY = "vsenvs.wrappers:ActionLatency"
+
+
+def episode_success(rule: str, on_target: Sequence[bool], terminated: bool) -> int | None:
+    """The first step on target of an episode that is a success under ``rule``
+    (:attr:`Declaration.success`), None for one that is not.
+
+    ``on_target`` is ``info["is_success"]`` of each step; ``terminated``, that the episode
+    ended before its time limit. Ending off target before the time limit is a failure,
+    whatever came before; ``"reached"`` then asks for a step on target, ``"held"`` for the
+    last one.
+    """
+    if rule not in SUCCESS_RULES:
+        raise ValueError(f"rule must be one of {SUCCESS_RULES}, got {rule!r}")
+    if not on_target or (terminated or rule == "held") and not on_target[-1]:
+        return None
+    return next((k for k, hit in enumerate(on_target) if hit), None)
 
 
 def resolve(target: str) -> Any:
