@@ -6,6 +6,9 @@
 * ``IBVSLyapunovGain`` (paper 002, Prop. 3) and ``CableMFPT`` (paper 001, Thm. 1):
   ``V = |e|^2`` of the true error never increases, up to rounding (:data:`ROUNDING`).
 
+The theorems are about a fixed target: on a task whose target keeps moving (success rule
+``"held"``, :attr:`vsenvs.catalog.Declaration.success`) no law has an envelope.
+
 Used by ``python -m benchmarks robust`` on the worst episode it finds.
 """
 
@@ -20,6 +23,7 @@ import gymnasium as gym
 import numpy as np
 
 from controllers import PBVSMFPT, CableMFPT, IBVSLyapunovGain
+from vsenvs.catalog import DECLARATIONS
 
 #: Relative rounding allowed in "V never increases": ``V_{k+1} <= V_k (1 + ROUNDING)``.
 ROUNDING = 1e-9
@@ -107,8 +111,11 @@ class Monotone(Envelope):
 
 
 def envelope_for(policy: Any, env: gym.Env) -> Callable[[], Envelope] | None:
-    """A fresh envelope per episode for the laws with a guarantee, else ``None``."""
+    """A fresh envelope per episode for the laws with a guarantee, else ``None`` (also on a
+    task whose target keeps moving, which every guarantee excludes)."""
     base = env.unwrapped
+    if env.spec is not None and DECLARATIONS[env.spec.id].task.success == "held":
+        return None
     if isinstance(policy, PBVSMFPT) and policy.guaranteed_rate is not None:
         rate, tol, period = policy.guaranteed_rate, min(base.tolerance), base.control_period
         return lambda: CertifiedTime(rate, tol, period)

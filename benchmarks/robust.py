@@ -1,20 +1,21 @@
 """``python -m benchmarks robust``: the worst plant of the context box per policy, and its envelope.
 
-For each policy (default: the classical laws and the shipped SB3 agents of the regulation tasks,
-the agents trained on one plant and on the ``"train"`` set alike) a search over the task's
-context box (docs/contexts.md) looks for the plant on which one seeded episode takes longest to
-reach the tolerance: SciPy's ``differential_evolution`` over the box normalised to [-1, 1]
-(``seed`` = ``--seed``, ``polish=False``), its population and generations set so that at most
-``--budget`` episodes run; a counter stops the search at the budget in any case, and the search
-also ends, as SciPy's does with ``tol=0``, once the whole population scores the same (e.g. every
-member fails: nothing is worse). The objective of a context is the time to tolerance (s) of the
+For each policy (default: the classical laws and the shipped SB3 agents of every task with
+classical laws, the agents trained on one plant and on the ``"train"`` set alike) a search over
+the task's context box (docs/contexts.md) looks for the plant on which one seeded episode takes
+longest to reach the tolerance (on a tracking task that holds its target, to reach it for
+good): SciPy's ``differential_evolution`` over the box normalised to [-1, 1] (``seed`` =
+``--seed``, ``polish=False``), its population and generations set so that at most ``--budget``
+episodes run; a counter stops the search at the budget in any case, and the search also ends,
+as SciPy's does with ``tol=0``, once the whole population scores the same (e.g. every member
+fails: nothing is worse). The objective of a context is the time to tolerance (s) of the
 episode ``reset(seed=--seed)`` of ``gym.make(id, context=...)`` with the fast sensor the agents
-train on; an episode without success (time limit, or terminated without success; on a
-tracking task that holds its target, also one off target at its last step, as ``compare``
-judges it) scores the time limit plus 10 % (:data:`FAIL_PENALTY`), the worst value. The first member of the initial
-population is the nominal plant, so the worst case found is at least as slow as the nominal
-one. Every context is rounded before it is played, so the printed dict replays the episode
-exactly.
+train on; an episode without success (time limit, or terminated without success; on a tracking
+task that holds its target, also one off target at its last step, as ``compare`` judges it)
+scores the time limit plus 10 % (:data:`FAIL_PENALTY`), the worst value. The first member of
+the initial population is the nominal plant, so the worst case found is at least as slow as
+the nominal one. Every context is rounded before it is played, so the printed dict replays the
+episode exactly.
 
 Beside the worst case, the envelope of the laws with a guarantee, on the worst episode:
 
@@ -26,8 +27,10 @@ Beside the worst case, the envelope of the laws with a guarantee, on the worst e
   ``V = |e|^2`` of the true error never increases; the largest step increase of ``V`` is
   reported, inside if it is at most rounding (1e-9 of ``V``, :data:`ROUNDING`).
 
-The theorems assume what the simulation may break (measurement noise, intrinsics error,
-saturation, the sampled loop, ball dynamics): a worst case outside its envelope is reported as
+The theorems are about a fixed target, so on a task whose target keeps moving
+(CableRobotTracking, IBVS3DTracking) no law has an envelope. They also assume what the
+simulation may break (measurement noise, intrinsics error, saturation, the sampled loop, ball
+dynamics): a worst case outside its envelope is reported as
 found, with how many of the searched episodes were outside too, and the worst context is
 replayed once more (beyond the budget) with its noise features off (``Declaration.noise_off``),
 which tells a noise-made violation from one of the other features. Prints one Markdown table
@@ -61,8 +64,6 @@ from vsenvs.catalog import DECLARATIONS
 DEFAULT_BUDGET = 40
 #: IDs the command searches: every ID with classical policies (the goal variants have none).
 SEARCHABLE = tuple(d.id for d in DECLARATIONS.values() if d.policies)
-#: The default IDs: the regulation tasks.
-REGULATION = tuple(d.id for d in DECLARATIONS.values() if d.policies and d.kind == "regulation")
 
 
 # -- policies ----------------------------------------------------------------------------------
@@ -158,7 +159,7 @@ def main(argv: list[str]) -> int:
         choices=SEARCHABLE,
         default=None,
         metavar="ID",
-        help=f"IDs to search (default: the regulation tasks, {', '.join(REGULATION)})",
+        help=f"IDs to search (default: {', '.join(SEARCHABLE)})",
     )
     parser.add_argument(
         "--policy",
@@ -179,7 +180,7 @@ def main(argv: list[str]) -> int:
     )
     parser.add_argument("--out", type=Path, default=Path("results"), help="output folder")
     args = parser.parse_args(argv)
-    env_ids = args.env or list(REGULATION)
+    env_ids = args.env or list(SEARCHABLE)
     plan = {env_id: policies_of(env_id, args.policy) for env_id in env_ids}
     if args.policy is not None:
         found = {n for chosen in plan.values() for n in chosen}

@@ -21,7 +21,6 @@ from controllers import PBVSMFPT, min_norm_point, omega
 from vsenvs.profiling import Profile, profile
 
 #: Sensors of the PBVS time split: keypoints, and images at 640x480.
-#: Sensors of the PBVS time split: keypoints, and images at 640x480.
 SENSORS = (("keypoints", (1280, 1024)), ("image", (640, 480)))
 
 

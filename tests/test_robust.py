@@ -123,7 +123,7 @@ def test_the_counter_stops_a_search_planned_beyond_its_budget(monkeypatch):
 def test_by_default_every_classical_law_and_shipped_agent_is_searched():
     from benchmarks.agents import shipped_agents
 
-    for env_id in robust.REGULATION:
+    for env_id in robust.SEARCHABLE:
         plan = robust.policies_of(env_id, None)
         laws, agents = list(DECLARATIONS[env_id].policies), list(shipped_agents(env_id))
         assert list(plan) == laws + agents
@@ -152,17 +152,22 @@ class _Scripted(gym.Wrapper):
 
 
 @pytest.mark.parametrize(
-    ("env_id", "hits", "outcome"),
+    ("env_id", "hits", "outcome", "steps_to_tolerance"),
     [
-        ("vsenvs/CableRobot-v1", [False, True, False], "success"),
-        ("vsenvs/CableRobotTracking-v1", [False, True, False], "off target at the end"),
-        ("vsenvs/CableRobotTracking-v1", [False, True, True], "success"),
-        ("vsenvs/CableRobotTracking-v1", [False, False, False], "time limit"),
+        ("vsenvs/CableRobot-v1", [False, True, False], "success", 2),
+        ("vsenvs/CableRobot-v1", [True, False, True, True], "success", 1),
+        ("vsenvs/CableRobotTracking-v1", [False, True, False], "off target at the end", None),
+        ("vsenvs/CableRobotTracking-v1", [True, False, True, True], "success", 3),
+        ("vsenvs/CableRobotTracking-v1", [True, True, True], "success", 1),
+        ("vsenvs/CableRobotTracking-v1", [False, False, False], "time limit", None),
     ],
 )
-def test_an_episode_is_judged_by_its_tasks_success_rule(env_id, hits, outcome, monkeypatch):
-    """A regulation task needs one step on target; a tracking task that holds its target
-    must still be on it at the last step (the rule compare judges by)."""
+def test_an_episode_is_judged_by_its_tasks_success_rule(
+    env_id, hits, outcome, steps_to_tolerance, monkeypatch
+):
+    """A regulation task needs one step on target, its time the first; a tracking task that
+    holds its target must still be on it at the last step (the rule compare judges by), its
+    time the one from which it stayed on target."""
     make = gym.make
     monkeypatch.setattr(worst_case.gym, "make", lambda *a, **k: _Scripted(make(*a, **k), hits))
     env = make(env_id)
@@ -170,10 +175,26 @@ def test_an_episode_is_judged_by_its_tasks_success_rule(env_id, hits, outcome, m
     period = env.unwrapped.control_period
     episode = worst_case.play(env_id, env.unwrapped.context_space.nominal(), law, 0)
     assert episode.outcome == outcome and episode.steps == len(hits)
-    if outcome == "success":
-        assert episode.time_to_tolerance == pytest.approx(2 * period)
+    if steps_to_tolerance is not None:
+        assert episode.time_to_tolerance == pytest.approx(steps_to_tolerance * period)
         assert episode.objective == episode.time_to_tolerance
     else:
         assert episode.time_to_tolerance is None
         limit = env.spec.max_episode_steps * period
         assert episode.objective == pytest.approx(limit * (1 + worst_case.FAIL_PENALTY))
+
+
+def test_no_law_has_an_envelope_where_the_target_keeps_moving():
+    """The theorems are about a fixed target: the tracking tasks that hold a moving one get no
+    envelope, the regulation tasks and the PBVS tracking task (its board still until reached)
+    keep theirs."""
+    from benchmarks.envelopes import envelope_for
+
+    for env_id in robust.SEARCHABLE:
+        env = gym.make(env_id, **worst_case.env_kwargs(env_id))
+        laws = [spec.build(env) for spec in DECLARATIONS[env_id].policies.values()]
+        envelopes = [envelope_for(law, env) for law in laws]
+        if DECLARATIONS[env_id].success == "held":
+            assert envelopes == [None] * len(laws)
+        elif env_id != "vsenvs/IBVS2DArm-v1":  # the classical 2-D law has no theorem here
+            assert any(e is not None for e in envelopes)
