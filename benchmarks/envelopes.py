@@ -53,7 +53,8 @@ class CertifiedTime(Envelope):
     """Remark 1 of paper 000: ``|y(t)| <= |y0| exp(-eta mu0^2 t)``, so the true error reaches
     ``min(tolerance)`` by ``t* = ln(|y0| / min(tolerance)) / (eta mu0^2)`` and the sampled loop
     succeeds by ``t* + T`` (inside or not). Also reported: the largest ratio of ``|y_k|`` to the
-    curve at the samples (above 1: the curve itself is crossed)."""
+    curve at the samples up to the first on target (above 1: the curve itself is crossed; past
+    the tolerance the noise floor crosses any decaying curve, and the remark says nothing)."""
 
     def __init__(self, rate: float, tolerance: float, period: float) -> None:
         super().__init__("Remark 1 (000)")
@@ -61,12 +62,15 @@ class CertifiedTime(Envelope):
 
     def start(self, info: dict[str, Any]) -> None:
         self.y0 = float(np.linalg.norm(info["error_true"]))
-        self.k, self.ratio = 0, 1.0
+        self.k, self.ratio, self.reached = 0, 1.0, False
 
     def step(self, info: dict[str, Any]) -> None:
+        if self.reached:
+            return
         self.k += 1
         curve = self.y0 * math.exp(-self.rate * self.k * self.period)
         self.ratio = max(self.ratio, float(np.linalg.norm(info["error_true"])) / curve)
+        self.reached = bool(info["is_success"])
 
     def result(self, success: bool, time_s: float | None) -> dict[str, Any]:
         bound = max(0.0, math.log(self.y0 / self.tolerance)) / self.rate

@@ -198,3 +198,23 @@ def test_no_law_has_an_envelope_where_the_target_keeps_moving():
             assert envelopes == [None] * len(laws)
         elif env_id != "vsenvs/IBVS2DArm-v1":  # the classical 2-D law has no theorem here
             assert any(e is not None for e in envelopes)
+
+
+def test_the_certified_curve_is_checked_up_to_the_first_step_on_target():
+    """Remark 1's curve bounds |y| until the tolerance is reached; the noise floor after it
+    crosses any decaying curve and is not a crossing. A crossing before it is reported."""
+    from benchmarks.envelopes import CertifiedTime
+
+    rate, tolerance, period = 1.0, 0.01, 0.1
+
+    def ratio(errors: list[float]) -> float:
+        check = CertifiedTime(rate, tolerance, period)
+        check.start({"error_true": np.array([1.0])})
+        for e in errors:
+            check.step({"error_true": np.array([e]), "is_success": e <= tolerance})
+        return check.result(True, None)["max_ratio_to_curve"]
+
+    curve = np.exp(-rate * period * np.arange(1, 200))
+    below = [float(c) for c in 0.5 * curve if c > tolerance]
+    assert ratio(below + [0.009] + [0.005] * 100) == pytest.approx(1.0)  # never above it
+    assert ratio([2.0 * float(curve[0])] + below + [0.009]) == pytest.approx(2.0)
