@@ -6,8 +6,8 @@ reports env steps per second and the real-time factor (simulated seconds per wal
 medians of ``--repeats`` timed blocks, beside ratios measured in the same run:
 
 * ``mj_step`` of the same model as real-time factor (the physics floor);
-* for a rendered sensor, a step over a bare render of the same camera and size (for pixel
-  observations, ``obs_type="pixels"``, over a bare render of the image at ``pixel_size``);
+* for a rendered sensor or a pixel observation (``obs_type="pixels"``), a step over the
+  renders inside it (:func:`step_over_render`);
 * for the training configurations, SB3 PPO's training steps/s on the env (2 envs, MLP) over
   PPO's on a trivial env with the same spaces (the learner's own cost).
 
@@ -26,7 +26,7 @@ Writes ``results/speed.md`` and prints it.
 from __future__ import annotations
 
 import argparse
-import functools
+import contextlib
 import itertools
 import json
 import time
@@ -44,6 +44,7 @@ from benchmarks._provenance import provenance
 from benchmarks.learner import TrivialEnv, TrivialVectorEnv, ppo_rate, ppo_vector_rate
 from benchmarks.split import SENSORS, floor_table, measure, parts, raw_physics, split_table
 from vsenvs.catalog import DECLARATIONS
+from vsenvs.profiling import Profile, profile
 from vsenvs.sensors import devices
 
 #: (env ID, kwargs, PPO ratio measured): every declared configuration (vsenvs/catalog.py).
@@ -65,19 +66,32 @@ def _median_rate(run, repeats: int) -> float:
     return float(np.median(rates))
 
 
-def random_steps(env: gym.Env, steps: int) -> tuple[int, float]:
-    """``steps`` random-action steps (resets on episode ends, untimed): ``(steps, seconds)``."""
+def random_steps(env: gym.Env, steps: int, parts: Profile | None = None) -> tuple[int, float]:
+    """``steps`` random-action steps (resets on episode ends, untimed): ``(steps, seconds)``;
+    with ``parts``, the steps' parts (:mod:`vsenvs.profiling`) are added to it, not the resets'."""
     rng = np.random.default_rng(0)
     env.reset(seed=0)
     actions = rng.uniform(-1, 1, (steps, *env.action_space.shape)).astype(np.float32)
     wall = 0.0
     for action in actions:
-        t0 = time.perf_counter()
-        _, _, terminated, truncated, _ = env.step(action)
-        wall += time.perf_counter() - t0
+        with profile(parts) if parts is not None else contextlib.nullcontext():
+            t0 = time.perf_counter()
+            _, _, terminated, truncated, _ = env.step(action)
+            wall += time.perf_counter() - t0
         if terminated or truncated:
             env.reset()
     return steps, wall
+
+
+def step_over_render(env: gym.Env, steps: int) -> tuple[float, float]:
+    """``(steps/s, step time over the renders inside the steps)`` of ``steps`` random-action
+    steps. The renders are those of the frames the steps made (every ``Simulation.render``:
+    the sensor's camera and a pixel observation's), not a render timed apart: its cost depends
+    on what the camera sees (the PBVS default at 1280x1024 here: 34-36 ms at the reset pose,
+    30-31 ms where random actions left the arm, 31-41 ms inside the steps)."""
+    parts = Profile()
+    count, wall = random_steps(env, steps, parts)
+    return count / wall, wall / parts.total["rendering"]
 
 
 def vector_rates(
@@ -179,38 +193,20 @@ def camera_sensor(env: gym.Env) -> devices.CameraSensor | None:
     return sensor if sensor is not None and sensor.mode == sensor.MODES[1] else None
 
 
-def bare_render(
-    sensor: devices.CameraSensor, frames: int, size: tuple[int, int] | None = None
-) -> tuple[int, float]:
-    """``frames`` renders of the sensor's camera at its size, RGB-D where it uses depth; with
-    ``size`` (a pixel observation's ``pixel_size``), RGB at that size."""
-    sim, width, height = sensor.sim, sensor.camera.width, sensor.camera.height
-    render = sim.render if isinstance(sensor, devices.BoardCamera) else sim.render_rgbd
-    if size is not None:
-        (width, height), render = size, sim.render
-    render(sensor.name, width, height)  # the renderer is built on the first call
-    t0 = time.perf_counter()
-    for _ in range(frames):
-        render(sensor.name, width, height)
-    return frames, time.perf_counter() - t0
-
-
 def measure_row(env_id: str, kwargs: dict, ppo: bool, args: argparse.Namespace) -> dict:
     """One row of the table: steps/s, real-time factor and the same-run ratios."""
     env = gym.make(env_id, **kwargs)
     base = env.unwrapped
-    sensor = camera_sensor(env)
-    steps = args.rendered_steps if sensor is not None else args.steps
-    rate = _median_rate(lambda: random_steps(env, steps), args.repeats)
-    row = {"steps_per_s": rate, "rtf": rate * base.control_period}
+    rendered = camera_sensor(env) is not None
+    steps = args.rendered_steps if rendered else args.steps
+    if rendered or base.obs_type != "state":
+        blocks = [step_over_render(env, steps) for _ in range(args.repeats)]
+        rate = float(np.median([b[0] for b in blocks]))
+        row = {"step_over_render": float(np.median([b[1] for b in blocks]))}
+    else:
+        rate, row = _median_rate(lambda: random_steps(env, steps), args.repeats), {}
+    row |= {"steps_per_s": rate, "rtf": rate * base.control_period}
     row["mj_step_rtf"] = raw_physics(base.sim.model, args.physics_seconds)[0]
-    if sensor is not None:
-        row["step_over_render"] = (
-            _median_rate(lambda: bare_render(sensor, steps), args.repeats) / rate
-        )
-    elif base.obs_type != "state":  # the pixel observation's render, at its size
-        pixels = functools.partial(bare_render, base.camera_sensor, steps, base.pixel_size)
-        row["step_over_render"] = _median_rate(pixels, args.repeats) / rate
     if ppo and args.ppo_steps > 0:
         episode = env.spec.max_episode_steps or 1000
         trivial = ppo_rate(lambda: TrivialEnv(env, episode), args.ppo_steps)
@@ -232,7 +228,7 @@ def env_table(rows: dict) -> list[str]:
     """The Markdown table of :func:`measure_row` results."""
     lines = [
         "| environment (sensor) | steps/s | real-time factor | raw mj_step real-time factor "
-        "| step / bare render | PPO steps/s: env / trivial env (ratio) |",
+        "| step / its renders | PPO steps/s: env / trivial env (ratio) |",
         "| --- | --- | --- | --- | --- | --- |",
     ]
     for (env_id, kwargs), r in rows.items():
@@ -294,7 +290,7 @@ def target_table(
         ("IBVS3D (ideal, points), random actions, steps/s", *_rate_check(ibvs)),
         ("PBVS rendered 640x480, steps/s", image["steps_per_s"], 40, True, "", render),
         (
-            "PBVS rendered 640x480, step / bare render",
+            "PBVS rendered 640x480, step / its renders",
             image.get("step_over_render", np.nan),
             1.3,
             False,
@@ -302,7 +298,7 @@ def target_table(
             render,
         ),
         (
-            "PBVS rendered 1280x1024 (the default), random actions, step / bare render",
+            "PBVS rendered 1280x1024 (the default), random actions, step / its renders",
             default.get("step_over_render", np.nan),
             1.3,
             False,

@@ -238,6 +238,20 @@ def test_speed_reports_every_row_the_split_against_its_floors_and_each_target(tm
     assert "| IBVS3D-v1 (ideal, points) | batched (x sync) |" in out
 
 
+@pytest.mark.parametrize(
+    "kwargs",
+    [{"sensor": "image", "image_size": (160, 128)}, {"sensor": "keypoints", "obs_type": "pixels"}],
+)
+def test_a_rendered_step_is_timed_over_the_renders_inside_it(kwargs):
+    """The renders of the frames the steps made (the sensor's, a pixel observation's) are part
+    of the steps: the step takes longer than they do, and not without bound."""
+    from benchmarks import speed
+
+    env = gym.make("vsenvs/PBVSArm-v1", **kwargs)
+    rate, over = speed.step_over_render(env, 6)
+    assert rate > 0 and 1.0 < over < 1e3
+
+
 def test_speed_times_ppo_on_a_batch_beside_a_trivial_batch_and_single_envs():
     """The PPO rates of ``speed`` for an ID with a native batch; None for one without."""
     from benchmarks import speed

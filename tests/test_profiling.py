@@ -25,6 +25,19 @@ def test_a_part_counts_only_inside_a_profile_and_returns_what_it_wraps():
     assert double.__name__ == "double"
 
 
+def test_blocks_apart_add_up_in_one_profile_and_nothing_between_them():
+    @part("tick")
+    def tick() -> None:
+        pass
+
+    with profile() as first:
+        tick()
+    tick()  # between the blocks: not collected
+    with profile(first) as again:
+        tick()
+    assert again is first and first.calls == {"tick": 2}
+
+
 def test_a_part_that_raises_is_counted_and_the_error_passes():
     @part("fails")
     def fails() -> None:

@@ -61,9 +61,10 @@ def part(label: str) -> Callable[[Callable[P, R]], Callable[P, R]]:
 
 
 @contextmanager
-def profile() -> Iterator[Profile]:
-    """Collect the parts' time while the block runs (profiles may nest)."""
-    collected = Profile()
+def profile(into: Profile | None = None) -> Iterator[Profile]:
+    """Collect the parts' time while the block runs (profiles may nest), into ``into`` if
+    given: blocks apart add up in one profile (e.g. the steps, without the resets between)."""
+    collected = Profile() if into is None else into
     _open.append(collected)
     try:
         yield collected
