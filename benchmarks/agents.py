@@ -137,11 +137,24 @@ def zoo_args(record: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def _kwargs(kwargs: dict[str, Any]) -> str:
+#: The line length of the project's code (ruff's ``line-length`` in pyproject.toml).
+LINE_LENGTH = 100
+
+
+def _kwargs(kwargs: dict[str, Any]) -> list[str]:
     """``kwargs`` as Python keyword arguments, strings in double quotes (as ruff formats)."""
-    return ", ".join(
-        f"{k}={json.dumps(v) if isinstance(v, str) else repr(v)}" for k, v in kwargs.items()
-    )
+    return [f"{k}={json.dumps(v) if isinstance(v, str) else repr(v)}" for k, v in kwargs.items()]
+
+
+def _assignment(target: str, call: str, arguments: list[str]) -> str:
+    """``target = call(arguments)`` as ruff formats it: one line if it fits in
+    :data:`LINE_LENGTH`, else the arguments on a line of their own, else one per line."""
+    line = f"{target} = {call}({', '.join(arguments)})"
+    if len(line) <= LINE_LENGTH:
+        return line
+    if len(inner := "    " + ", ".join(arguments)) <= LINE_LENGTH:
+        return f"{target} = {call}(\n{inner}\n)"
+    return f"{target} = {call}(\n" + "".join(f"    {a},\n" for a in arguments) + ")"
 
 
 def model_card(record: dict[str, Any]) -> str:
@@ -164,11 +177,10 @@ def model_card(record: dict[str, Any]) -> str:
         else ""
     )
     # The packaged folder by default; the call of the older cards when trained on one plant.
-    load = (
-        f'"{env_id}", "{algo}", env, context={json.dumps(context)}'
-        if context
-        else f'"benchmarks/models", "{env_id}", "{algo}", env'
-    )
+    load = [f'"{env_id}"', f'"{algo}"', "env", f"context={json.dumps(context)}"]
+    if not context:
+        load = ['"benchmarks/models"', *load[:3]]
+    make = [f'"{env_id}"', *_kwargs(record["eval_env_kwargs"])]
     return f"""---
 library_name: stable-baselines3
 license: mit
@@ -203,8 +215,8 @@ Checked against `benchmarks/models/manifest.json` and without unpickling the fil
 import gymnasium as gym
 from vsenvs import agents
 
-env = gym.make("{env_id}", {_kwargs(record["eval_env_kwargs"])})
-model = agents.load_shipped({load})
+{_assignment("env", "gym.make", make)}
+{_assignment("model", "agents.load_shipped", load)}
 ```
 
 With SB3 alone (it unpickles the zip's `data`: only for a file you trust), `vsenvs` installed:

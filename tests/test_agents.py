@@ -366,3 +366,22 @@ def test_compare_refuses_a_bad_agent_before_its_first_job(tmp_path, monkeypatch,
         assert exit_.value.code == 2
         err = capsys.readouterr().err
         assert message in err and str(argv[0].partition("=")[2].partition("=")[2]) in err, err
+
+
+@pytest.mark.parametrize(("width", "lines"), [(10, 1), (50, 3), (200, 5)])
+def test_a_cards_call_is_written_as_ruff_formats_it(width, lines):
+    """The cards' loading code is checked by ``ruff format`` (an independent reference): a call
+    that fits on one line, one whose arguments fit on a line of their own, one that needs a
+    line per argument."""
+    from benchmarks.agents import _assignment
+
+    arguments = ['"vsenvs/PBVSArm-v1"', f'note="{"x" * width}"', "seed=3"]
+    code = _assignment("env", "gym.make", arguments) + "\n"
+    formatted = subprocess.run(
+        [sys.executable, "-m", "ruff", "format", "--line-length", "100", "-"],
+        input=code,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    assert formatted == code and code.count("\n") == lines
