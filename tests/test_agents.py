@@ -373,12 +373,12 @@ def test_a_cards_call_is_written_as_ruff_formats_it(width, lines):
     """The cards' loading code is checked by ``ruff format`` (an independent reference): a call
     that fits on one line, one whose arguments fit on a line of their own, one that needs a
     line per argument."""
-    from benchmarks.agents import _assignment
+    from benchmarks.agents import LINE_LENGTH, _assignment
 
     arguments = ['"vsenvs/PBVSArm-v1"', f'note="{"x" * width}"', "seed=3"]
     code = _assignment("env", "gym.make", arguments) + "\n"
     formatted = subprocess.run(
-        [sys.executable, "-m", "ruff", "format", "--line-length", "100", "-"],
+        [sys.executable, "-m", "ruff", "format", "--line-length", str(LINE_LENGTH), "-"],
         input=code,
         capture_output=True,
         text=True,

@@ -342,19 +342,19 @@ def test_the_workers_die_with_a_killed_compare(tmp_path):
     assert not [pid for pid in children if _alive(pid)]
 
 
-@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
 def test_a_ctrl_c_as_the_workers_start_stops_the_run_and_never_reaches_them(monkeypatch):
     """Ctrl-C sent right after each worker starts (the moment CI once caught, when the run
     then went on to the end): it stops the run, and the workers, which Ctrl-C to the
-    process group also reaches, have it blocked."""
+    process group also reaches, have it blocked (read from /proc, where there is one)."""
     masks = []
 
     class CtrlCAtStart(_evaluation.ProcessPoolExecutor):
         def submit(self, *args, **kwargs):
             future = super().submit(*args, **kwargs)
             for process in (self._processes or {}).values():
-                status = Path(f"/proc/{process.pid}/status").read_text()
-                masks.append(int(status.split("SigBlk:")[1].split()[0], 16))
+                status = Path(f"/proc/{process.pid}/status")
+                if status.exists():
+                    masks.append(int(status.read_text().split("SigBlk:")[1].split()[0], 16))
             os.kill(os.getpid(), signal.SIGINT)
             return future
 
@@ -366,7 +366,8 @@ def test_a_ctrl_c_as_the_workers_start_stops_the_run_and_never_reaches_them(monk
             list(_evaluation.iter_jobs(jobs, workers=2))
     finally:
         signal.signal(signal.SIGINT, handler)
-    assert masks and all(mask & 1 << (signal.SIGINT - 1) for mask in masks)
+    assert all(mask & 1 << (signal.SIGINT - 1) for mask in masks)
+    assert masks or not Path("/proc/self/status").exists()
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")

@@ -120,14 +120,15 @@ class Declaration:
         key_feature: ``"module:attribute"`` of the :class:`~vsenvs.contexts.Derived` feature of
             the context that matters most for the task's policies: the x axis of its held-out
             plot (``python -m benchmarks results``; a goal variant is drawn in its task's).
-        success: what makes an episode of the comparison a success (one of
-            :data:`SUCCESS_RULES`): ``"reached"``, the tolerance was reached at some step
-            (regulation; the PBVS tracking task, whose board moves as soon as it is reached);
-            ``"held"``, on target at the episode's last step (a target that keeps moving has
-            to be kept, not just met once). Under both an episode that ends in a failure
-            (terminated off target) is not a success. The agents' final evaluations
-            (``train``) judge ``"held"`` under ``train_kwargs``, which are chosen so that it
-            means the same (PBVS tracking there does not move the board on success).
+        success: what makes an episode a success (one of :data:`SUCCESS_RULES`, applied by
+            :func:`episode_success` for ``compare`` and ``robust``): ``"reached"``, the
+            tolerance was reached at some step (regulation; the PBVS tracking task, whose board
+            moves as soon as it is reached); ``"held"``, on target at the episode's last step
+            (a target that keeps moving has to be kept, not just met once; ``robust`` gives no
+            law an envelope there). Under both an episode that ends in a failure (terminated
+            off target) is not a success. The agents' final evaluations (``train``) judge
+            ``"held"`` under ``train_kwargs``, which are chosen so that it means the same (PBVS
+            tracking there does not move the board on success).
     """
 
     id: str
