@@ -83,7 +83,7 @@ def log_so3(R: np.ndarray) -> np.ndarray:
     """
     R = np.asarray(R, dtype=float)
     if R.shape != (3, 3):
-        return Rotation.from_matrix(R).as_rotvec()
+        return _log_so3_batch(R)
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
     trace = r00 + r11 + r22
     if trace >= r00 and trace >= r11 and trace >= r22:
@@ -104,6 +104,53 @@ def log_so3(R: np.ndarray) -> np.ndarray:
     # theta / s with theta = 2 atan2(s, w); its series 2/w (1 - s^2/(3 w^2)) where s/w is tiny
     factor = 2.0 * math.atan2(s, w) / s if s > 1e-6 * w else 2.0 / w * (1.0 - s * s / (3 * w * w))
     return np.array([x * factor, y * factor, z * factor])
+
+
+def _log_so3_batch(R: np.ndarray) -> np.ndarray:
+    """:func:`log_so3` of each of the rotations ``R (N, 3, 3)``: the same Shepperd cases, tie
+    order and series, on arrays (the batched environments' hot path)."""
+    if R.ndim != 3 or R.shape[1:] != (3, 3):
+        raise ValueError(f"rotations must have shape (3, 3) or (N, 3, 3), got {R.shape}")
+    r00, r11, r22 = R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]
+    trace = r00 + r11 + r22
+    a = R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]
+    b = R[:, 0, 1] + R[:, 1, 0], R[:, 0, 2] + R[:, 2, 0], R[:, 1, 2] + R[:, 2, 1]
+    case = np.where(
+        (trace >= r00) & (trace >= r11) & (trace >= r22),
+        0,
+        np.where((r00 >= r11) & (r00 >= r22), 1, np.where(r11 >= r22, 2, 3)),
+    )
+    big = 0.5 * np.sqrt(
+        np.maximum(
+            np.choose(
+                case,
+                [1.0 + trace, 1.0 + r00 - r11 - r22, 1.0 - r00 + r11 - r22, 1.0 - r00 - r11 + r22],
+            ),
+            0.0,
+        )
+    )
+    d = 4 * big
+    q = np.empty((len(R), 4))  # (w, x, y, z) of each case: the largest component is ``big``
+    q[:] = np.stack([big, a[0] / d, a[1] / d, a[2] / d], -1)  # case 0
+    for k, row in (
+        (1, (a[0] / d, big, b[0] / d, b[1] / d)),
+        (2, (a[1] / d, b[0] / d, big, b[2] / d)),
+        (3, (a[2] / d, b[1] / d, b[2] / d, big)),
+    ):
+        chosen = case == k
+        if chosen.any():
+            q[chosen] = np.stack(row, -1)[chosen]
+    q[q[:, 0] < 0.0] *= -1.0
+    w, v = q[:, 0], q[:, 1:]
+    s = np.sqrt((v * v).sum(-1))
+    small = s <= 1e-6 * w  # then w > 0.99
+    w_small, s_big = np.where(small, w, 1.0), np.where(small, 1.0, s)
+    factor = np.where(
+        small,
+        2.0 / w_small * (1.0 - s * s / (3 * w_small * w_small)),
+        2.0 * np.arctan2(s, w) / s_big,
+    )
+    return v * factor[:, None]
 
 
 def norm(v: np.ndarray) -> float:

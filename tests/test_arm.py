@@ -5,7 +5,8 @@ import pytest
 
 from controllers.geometry import inverse, log_so3
 from vsenvs import sim as S
-from vsenvs.robots.arm import ARM_DH, SerialArm
+from vsenvs.robots.arm import ARM_DH, SerialArm, servo_batch
+from vsenvs.robots.chain import KinematicChain
 
 START = {
     "ur10e": np.array([0.0, -1.2, 1.5, -1.9, -1.57, 0.3]),
@@ -133,3 +134,60 @@ def test_a_joint_just_beyond_one_period_of_travel_from_its_limit_stays_inside():
     assert not report.at_joint_limit and report.speed_scale < 1.0
     assert arm.joint_limits[6, 1] - travel * 1.01 < arm.q[6] < arm.joint_limits[6, 1]
     np.testing.assert_allclose(np.abs(arm.qdot).max(), arm.speed_limits.max(), rtol=1e-9)
+
+
+@pytest.mark.parametrize("name", ["ur10e", "iiwa7"])
+def test_the_chain_on_arrays_is_mujocos_kinematics(name):
+    """KinematicChain's site poses and body Jacobians of a batch of configurations are
+    MuJoCo's, configuration by configuration, to rounding."""
+    arm, rng = _arm(name), np.random.default_rng(3)
+    chain = KinematicChain.of(arm.sim, arm.joint_names)
+    q = rng.uniform(*arm.joint_limits.T, size=(16, arm.n_joints))
+    T, J = chain.site(q, chain.tip(arm.sim, "flange"))
+    for k in range(len(q)):
+        arm.set_configuration(q[k])
+        np.testing.assert_allclose(T[k], arm.site_pose("flange"), rtol=0, atol=1e-14)
+        np.testing.assert_allclose(J[k], arm.site_jacobian("flange"), rtol=0, atol=1e-14)
+
+
+def test_a_chain_must_be_hinges_about_z_in_sequence():
+    arm = _arm("ur10e")
+    with pytest.raises(ValueError, match="joint 'joint3'"):
+        KinematicChain.of(arm.sim, ["joint1", "joint3"])
+
+
+@pytest.mark.parametrize("name", ["ur10e", "iiwa7"])
+def test_the_batched_servo_is_the_servo_of_each_arm(name):
+    """servo_batch on the chain gives every copy what SerialArm.servo gives that arm alone:
+    copies inside their speed limits, beyond them (the path search, slowed joints) and at a
+    joint's position limit, in one batch."""
+    arm, rng = _arm(name, speed_limits=np.full(len(ARM_DH[name].d), 1.0)), np.random.default_rng(4)
+    chain = KinematicChain.of(arm.sim, arm.joint_names)
+    tip = chain.tip(arm.sim, "flange")
+    N = 12
+    q0 = np.tile(START[name], (N, 1)) + rng.uniform(-0.2, 0.2, (N, arm.n_joints))
+    twist = rng.uniform(-1, 1, (N, 6)) * np.array([0.3, 0.3, 0.3, 1.0, 1.0, 1.0])
+    twist[: N // 3] *= 0.05  # inside the speed limits
+    limits = arm.joint_limits.copy()  # joint 1 within 0.5 rad of the start: four copies at it
+    limits[0] = START[name][0] - 0.5, START[name][0] + 0.5
+    q0[-4:, 0] = (
+        limits[0, 1] - 0.002,
+        limits[0, 0] + 0.002,
+        limits[0, 1] - 0.002,
+        limits[0, 0] + 0.002,
+    )
+    q1, report = servo_batch(
+        lambda q, rows: chain.site(q, tip), q0, twist, 0.15, arm.speed_limits, limits
+    )
+    arm.joint_limits[:] = limits
+    arm._lower, arm._upper = limits[:, 0].copy(), limits[:, 1].copy()
+    for k in range(N):
+        arm.set_configuration(q0[k])
+        single = arm.servo(twist[k], 0.15, "flange")
+        np.testing.assert_allclose(q1[k], arm.q, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(report.achieved[k], single.achieved, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(report.tracking_error[k], single.tracking_error, atol=1e-12)
+        assert abs(report.speed_scale[k] - single.speed_scale) < 1e-12
+        assert report.at_joint_limit[k] == single.at_joint_limit
+    assert report.speed_scale[: N // 3].min() == 1.0 and report.speed_scale.min() < 0.5
+    assert report.at_joint_limit.any() and not report.at_joint_limit.all()

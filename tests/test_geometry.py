@@ -143,3 +143,18 @@ def test_the_se3_exponential_is_accurate_at_every_angle():
         T = exp_se3(np.concatenate([v, phi]))
         assert np.linalg.norm(T[:3, 3] - V @ v) <= 1e-15 * np.linalg.norm(V @ v), angle
         assert np.linalg.norm(log_se3(pose(T[:3, :3], V @ v))[:3] - v) <= 1e-14 * np.linalg.norm(v)
+
+
+def test_log_so3_of_a_batch_is_the_log_of_each_rotation():
+    """The batched path takes the one-matrix path's Shepperd case for every rotation: at random
+    rotations, the identity, tiny angles and the half turns about each axis."""
+    edge = [np.eye(3), np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0])]
+    edge += [np.diag([-1.0, -1.0, 1.0]), exp_so3(np.array([1e-9, -2e-9, 3e-10]))]
+    edge += [exp_so3(np.array([np.pi - 1e-9, 0.0, 0.0])), exp_so3(np.array([0.0, 2.0, -1.5]))]
+    R = np.concatenate([Rotation.random(500, random_state=2).as_matrix(), edge])
+    batch = log_so3(R)
+    one_by_one = np.array([log_so3(r) for r in R])
+    np.testing.assert_allclose(batch, one_by_one, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(exp_so3(batch), R, rtol=0, atol=1e-14)
+    with pytest.raises(ValueError, match="shape"):
+        log_so3(np.eye(4))

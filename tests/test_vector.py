@@ -56,6 +56,15 @@ CASES = {  # name: (ID, kwargs)
         },
     ),
     "tracking, realism": (TRACKING, {**REALISM, "motion_speed": 4.0}),
+    "iiwa 7, realism": (ID, {**REALISM, "robot": "iiwa7"}),
+    "iiwa 7, per-joint limits, slow joints": (
+        ID,
+        {"robot": "iiwa7", "velocity_limit_rule": "joint", "joint_speed_limit": 0.3},
+    ),
+    "iiwa 7 tracking, the printed limits": (
+        TRACKING,
+        {**REALISM, "robot": "iiwa7", "velocity_limit_rule": "paper", "motion_speed": 4.0},
+    ),
 }
 
 
@@ -170,8 +179,8 @@ def test_only_ids_with_a_batch_kernel_declare_a_vector_entry_point() -> None:
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        ({}, "robot='ideal' and sensor='points'"),  # the default carrier is the iiwa
-        ({"robot": "ideal", "sensor": "rgbd"}, "robot='ideal' and sensor='points'"),
+        ({"sensor": "rgbd"}, "sensor='points'"),
+        ({"robot": "ideal", "sensor": "rgbd"}, "sensor='points'"),
         ({"robot": "ideal", "render_mode": "rgb_array"}, "does not render"),
         ({"robot": "ideal", "obs_type": "pixels"}, "obs_type 'state'"),
         ({"robot": "ideal", "autoreset_mode": "Disabled"}, "autoreset_mode"),

@@ -1,11 +1,15 @@
-"""The 3-D IBVS tasks of paper 002 batched: N ideal-device cameras servoed on their point sets.
+"""The 3-D IBVS tasks of paper 002 batched: N cameras, on the ideal device or the iiwa 7, servoed
+on their point sets.
 
 ``gym.make_vec("vsenvs/IBVS3D-v1", num_envs=N, vectorization_mode="vector_entry_point",
-robot="ideal", sensor="points", ...)`` (and ``"vsenvs/IBVS3DTracking-v1"``, whose objects
-move); every other kwarg as :class:`~vsenvs.envs.ibvs3d.IBVS3DEnv`'s. A step is the single
-environment's step on arrays (docs/vector.md): the ideal device's rigid motion
-``T <- T exp(T_s nu^)`` (:func:`~vsenvs.robots.camera_devices.rigid_motion`), the points in
-each camera frame, the sensor's depth noise drawn from each copy's ``noise`` stream
+sensor="points", ...)`` (and ``"vsenvs/IBVS3DTracking-v1"``, whose objects move); every other
+kwarg as :class:`~vsenvs.envs.ibvs3d.IBVS3DEnv`'s. A step is the single environment's step on
+arrays (docs/vector.md): the carrier's motion (the ideal device's rigid motion
+``T <- T exp(T_s nu^)``, :func:`~vsenvs.robots.camera_devices.rigid_motion`; the iiwa's
+Cartesian servo, :func:`~vsenvs.robots.arm.servo_batch` on the
+:class:`~vsenvs.robots.chain.KinematicChain` of its model, and its next Cartesian limits from
+the camera Jacobians by the environment's rule), the points in each camera frame, the
+sensor's depth noise drawn from each copy's ``noise`` stream
 (:func:`~vsenvs.sensors.devices.depth_scale`) and its visibility, the channel
 (:class:`~vsenvs.sensors.channel.BatchChannel`) and the task's errors
 (:func:`~vsenvs.envs.ibvs3d.point_errors`).
@@ -19,26 +23,35 @@ from typing import Any
 import numpy as np
 from gymnasium.vector import AutoresetMode
 
-from controllers.geometry import inverse
+from controllers.geometry import exp_se3, inverse
 from vsenvs.camera import transform_points
 from vsenvs.envs.batched import BatchedServoEnv
 from vsenvs.envs.ibvs3d import IBVS3DEnv, point_errors
 from vsenvs.envs.ibvs3d_tracking import IBVS3DTrackingEnv
 from vsenvs.envs.target_motion import ScriptedObjectMotion, human_like_motion
-from vsenvs.robots.camera_devices import exceeds, rigid_motion
+from vsenvs.robots.arm import servo_batch
+from vsenvs.robots.camera_devices import (
+    CAMERA,
+    IIWA_JOINTS,
+    VELOCITY_LIMIT_RULES,
+    ArmCameraDevice,
+    exceeds,
+    rigid_motion,
+)
+from vsenvs.robots.chain import KinematicChain
 from vsenvs.sensors.channel import BatchChannel
 from vsenvs.sensors.devices import depth_scale, perceived_points
 
 __all__ = ["BATCHED", "IBVS3DTrackingVectorEnv", "IBVS3DVectorEnv"]
 
-#: The configuration the batch advances with array operations (the iiwa's servo and the
-#: rendered sensor are not batched: ``vectorization_mode="sync"`` vectorizes them).
-BATCHED = {"robot": "ideal", "sensor": "points"}
+#: The sensor the batch advances with array operations (the rendered ``"rgbd"`` sensor is not
+#: batched: ``vectorization_mode="sync"`` vectorizes it).
+BATCHED = {"sensor": "points"}
 
 
 class IBVS3DVectorEnv(BatchedServoEnv):
-    """``num_envs`` copies of :class:`~vsenvs.envs.ibvs3d.IBVS3DEnv` with ``robot="ideal"``,
-    ``sensor="points"``, advanced together (module docstring); ``max_episode_steps`` and
+    """``num_envs`` copies of :class:`~vsenvs.envs.ibvs3d.IBVS3DEnv` with ``sensor="points"``,
+    advanced together (module docstring); ``max_episode_steps`` and
     ``autoreset_mode`` as :class:`~vsenvs.envs.batched.BatchedServoEnv`'s."""
 
     copies: Sequence[IBVS3DEnv]
@@ -52,15 +65,11 @@ class IBVS3DVectorEnv(BatchedServoEnv):
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         **kwargs: Any,
     ) -> None:
-        chosen = {
-            key: kwargs.get(key, default)
-            for key, default in (("robot", "iiwa7"), ("sensor", "points"))
-        }
-        if chosen != BATCHED:
+        if kwargs.get("sensor", "points") != BATCHED["sensor"]:
             raise ValueError(
-                f"the batched {self.TASK.__name__} needs robot='ideal' and sensor='points', got "
-                f"{chosen}: "
-                "use gym.make_vec(..., vectorization_mode='sync') for the iiwa or the RGB-D sensor"
+                f"the batched {self.TASK.__name__} needs sensor='points', got "
+                f"{kwargs['sensor']!r}: use gym.make_vec(..., vectorization_mode='sync') for the "
+                "RGB-D sensor"
             )
         task = self.TASK
         super().__init__(lambda: task(**kwargs), num_envs, max_episode_steps, autoreset_mode)
@@ -75,15 +84,24 @@ class IBVS3DVectorEnv(BatchedServoEnv):
         self.context_observation = np.zeros((N, len(names)), dtype=np.float32)
         self._noise: list[np.random.Generator | None] = [None] * N
         self.channel = BatchChannel(N, env.realism, env.enough_points, (n, 3), (n,))
-        # The ideal device's (v^M, w^M), fixed: the info rows and the observed float32 ones.
+        # (v^M, w^M) the next twists are judged against (the ideal device's: fixed, nominal).
         self.limits = np.tile(np.array(env.plant.nominal), (N, 1))
-        self._limits32 = self.limits.astype(np.float32)
+        self.arm = isinstance(env.plant, ArmCameraDevice)
+        if self.arm:
+            assert isinstance(env.plant, ArmCameraDevice)
+            self.chain = KinematicChain.of(env.sim, IIWA_JOINTS)
+            self.camera_in_link = self.chain.tip(env.sim, CAMERA)
+            self.q = np.zeros((N, self.chain.n_joints))
         self.target_observed = np.zeros((N, 3 * n), dtype=np.float32)  # each copy's observed goal
 
     def _load(self, i: int) -> None:
         env = self.copies[i]
         streams = env.spawned
         self.T_world_camera[i] = env.plant.T_world_camera
+        self.limits[i] = env.plant.limits
+        if self.arm:
+            assert isinstance(env.plant, ArmCameraDevice)
+            self.q[i] = env.plant.arm.q
         self.world_points[i] = env.world_points
         self.goal_features[i] = env.goal_features
         self.target_observed[i] = env.target_observed
@@ -101,8 +119,9 @@ class IBVS3DVectorEnv(BatchedServoEnv):
     ) -> tuple[Any, np.ndarray, np.ndarray, dict[str, Any]]:
         env, N = self.copies[0], self.num_envs
         twist = actions * env.action_scale
-        saturated = exceeds(twist, self.limits)
-        self.T_world_camera = rigid_motion(self.T_world_camera, twist, env.control_period)
+        judged = self.limits.copy()
+        saturated = exceeds(twist, judged)
+        carrier = self._move_carrier(twist, env.control_period)
         self._move_object()
         s = transform_points(inverse(self.T_world_camera), self.world_points)
         n = s.shape[1]
@@ -117,7 +136,7 @@ class IBVS3DVectorEnv(BatchedServoEnv):
         observation = {
             "features": held.reshape(N, -1),
             "target": self.target_observed.copy(),
-            "velocity_limits": self._limits32.copy(),
+            "velocity_limits": self.limits.astype(np.float32),
         }
         if env.context_visible:
             observation["context"] = self.context_observation.copy()
@@ -125,8 +144,9 @@ class IBVS3DVectorEnv(BatchedServoEnv):
             "action_clipped": clipped,
             "context": {name: value.copy() for name, value in self.context.items()},
             "twist": twist,
-            "velocity_limits": self.limits.copy(),
+            "velocity_limits": judged,
             "saturated": saturated,
+            **carrier,
             "is_success": success,
             "error_true": e_true,
             "error_measured": e_meas,
@@ -140,6 +160,42 @@ class IBVS3DVectorEnv(BatchedServoEnv):
             self.channel.lost > env.max_lost_frames
         )
         return self._project(observation), -e_M_true, terminated, info
+
+    def _move_carrier(self, twist: np.ndarray, period: float) -> dict[str, np.ndarray]:
+        """The carrier's ``move`` on the batch, and the limits of the next step; its info."""
+        if not self.arm:
+            self.T_world_camera = rigid_motion(self.T_world_camera, twist, period)
+            return {}
+        env = self.copies[0]
+        plant = env.plant
+        assert isinstance(plant, ArmCameraDevice)
+        # as ArmCameraDevice.move: this v makes the servo's end point exp(T nu^)
+        v = exp_se3(period * twist)[:, :3, 3] / period
+        arm = plant.arm
+
+        def kinematics(q: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            return self.chain.site(q, self.camera_in_link)
+
+        q0 = self.q
+        self.q, report = servo_batch(
+            kinematics,
+            q0,
+            np.concatenate([v, twist[:, 3:]], axis=1),
+            period,
+            arm.speed_limits,
+            arm.joint_limits,
+        )
+        self.T_world_camera, J = self.chain.site(self.q, self.camera_in_link)
+        v_max, w_max = VELOCITY_LIMIT_RULES[plant.rule](J, plant.qdot_max, plant.nominal)
+        self.limits = np.stack(
+            [np.minimum(v_max, plant.nominal[0]), np.minimum(w_max, plant.nominal[1])], axis=1
+        )
+        return {
+            "joint_speed_scale": report.speed_scale,
+            "servo_tracking_error": report.tracking_error,
+            "at_joint_limit": report.at_joint_limit,
+            "joint_speed": np.abs(self.q - q0).max(axis=1) / period,
+        }
 
     def _move_object(self) -> None:
         """The disturbance part's ``advance`` on the batch (regulation: the object stays)."""

@@ -8,8 +8,8 @@ the site in its initial frame (docs/paper000.md §1.4)
     D(s) = [exp(s * duration * [w]x), s * duration * v],   s in [0, 1].
 
 Each call solves the inverse kinematics of the end point ``T_0 D(1)`` by Newton's method on the
-site Jacobian from the current joints, ``dq = rate_map(J, e)`` (default ``J^+ e``, 002 Eq. (76),
-with ``e`` the remaining body motion), to 1e-11 m / rad, and moves the joints along the straight
+site Jacobian from the current joints, ``dq = J^+ e`` (002 Eq. (76), with ``e`` the remaining
+body motion), to 1e-11 m / rad, and moves the joints along the straight
 line to it at constant rate: the joint speed and position limits then hold exactly over the
 whole period, and the site lands on the commanded pose (the sampled loops of the papers only see
 the poses at the samples). If the line would exceed a joint's speed limit, the site is sent
@@ -17,6 +17,13 @@ instead to the farthest point ``T_0 D(s)`` of the commanded path the limits allo
 direction is kept); a joint that would cross its position limit stops the whole arm, on the
 line, at that limit. What the servo achieved against what was commanded is returned as a
 :class:`ServoReport`.
+
+:func:`servo_batch` is the same servo for N arms at once (the batched environments,
+docs/vector.md), on the kinematics of :class:`~vsenvs.robots.chain.KinematicChain`: each copy on
+its own course (its Newton steps end at its own tolerance; only the copies beyond their speed
+limits search the path). Both call the same functions on arrays with or without a leading batch
+axis: :func:`displacement`, :func:`body_error`, :func:`pseudo_inverse_rates`,
+:func:`limited_step` and :func:`tracking_error`.
 
 The MJCF assets (``assets/ur10e.xml``, ``assets/iiwa7.xml``) chain one body per DH row,
 ``T^base_flange = prod_i Rz(q_i) Tz(d_i) Tx(a_i) Rx(alpha_i)`` (standard DH), with the joint
@@ -27,11 +34,12 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
 
-from controllers.geometry import exp_so3, inverse, norm, pose
+from controllers.geometry import exp_so3, inverse, log_so3
 from vsenvs.profiling import part
 from vsenvs.sim import Simulation
 
@@ -42,15 +50,23 @@ __all__ = [
     "DHParameters",
     "SerialArm",
     "ServoReport",
+    "Kinematics",
     "SiteServo",
+    "body_error",
+    "displacement",
+    "limited_step",
     "pseudo_inverse_rates",
+    "servo_batch",
+    "servo_info",
+    "tracking_error",
 ]
 
-_IDENTITY_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
 _NEWTON_STEPS = 8  # Newton steps of one inverse-kinematics solve (2-3 for a control period)
 _NEWTON_TOLERANCE = 1e-11  # m / rad: the solve stops below this remaining body motion
 _PATH_SEARCHES = 8  # solves along the path when its end is beyond the speed limits (2-5 used)
-RateMap = Callable[[np.ndarray, np.ndarray], np.ndarray]
+Kinematics = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+"""``kinematics(q (M, n), rows (M,)) -> (T^world_site (M, 4, 4), body Jacobian (M, 6, n))``:
+the servoed sites of the copies ``rows`` (indices into the batch) at the joints ``q``."""
 
 
 @dataclass(frozen=True)
@@ -98,12 +114,21 @@ ARM_DH = {"ur10e": UR10E_DH, "iiwa7": IIWA7_DH}
 
 
 def pseudo_inverse_rates(J: np.ndarray, nu: np.ndarray) -> np.ndarray:
-    """Joint rates ``q_dot = J^+ nu`` (rad/s) for the body twist ``nu`` (m/s, rad/s), 002 Eq. (76).
+    """Joint rates ``q_dot = J^+ nu`` (rad/s) for the body twist ``nu`` (m/s, rad/s), 002 Eq. (76);
+    ``J (6, n)`` and ``nu (6,)``, or a batch of them (``(N, 6, n)``, ``(N, 6)``).
 
-    ``J`` is (6, n) with n >= 6; for full row rank ``J^+ nu = J^T (J J^T)^{-1} nu`` (a 6x6
+    ``J`` has n >= 6 columns; for full row rank ``J^+ nu = J^T (J J^T)^{-1} nu`` (a 6x6
     solve, several times faster than an SVD; ``J^{-1} nu`` when ``n = 6``); a singular ``J``
-    falls back to the SVD.
+    falls back to the SVD (in a batch: that copy's).
     """
+    if J.ndim == 3:
+        try:
+            if J.shape[2] == 6:
+                return np.linalg.solve(J, nu[..., None])[..., 0]
+            J_T = np.swapaxes(J, 1, 2)
+            return (J_T @ np.linalg.solve(J @ J_T, nu[..., None]))[..., 0]
+        except np.linalg.LinAlgError:
+            return np.stack([pseudo_inverse_rates(Ji, ni) for Ji, ni in zip(J, nu, strict=True)])
     try:
         if J.shape[1] == 6:
             return np.linalg.solve(J, nu)
@@ -114,7 +139,8 @@ def pseudo_inverse_rates(J: np.ndarray, nu: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class ServoReport:
-    """What one :meth:`SerialArm.servo` call did.
+    """What one :meth:`SerialArm.servo` call did (a :func:`servo_batch` call: each attribute
+    with a leading batch axis).
 
     Attributes:
         commanded: ``T^{s0}_{s*}``, the commanded displacement ``D(1)`` of the site.
@@ -128,8 +154,8 @@ class ServoReport:
     commanded: np.ndarray
     achieved: np.ndarray
     tracking_error: np.ndarray
-    speed_scale: float
-    at_joint_limit: bool
+    speed_scale: Any
+    at_joint_limit: Any
 
 
 class SerialArm:
@@ -140,8 +166,6 @@ class SerialArm:
         joints: the arm's hinge joint names, base to tip.
         speed_limits: joint speed limits (rad/s); default: the model's custom numeric
             ``joint_speed_limits``.
-        rate_map: twist -> joint rates, ``rate_map(J, nu) -> q_dot`` with ``J`` the (6, n)
-            body Jacobian of the servoed site (default :func:`pseudo_inverse_rates`).
     """
 
     def __init__(
@@ -149,7 +173,6 @@ class SerialArm:
         sim: Simulation,
         joints: Sequence[str],
         speed_limits: np.ndarray | None = None,
-        rate_map: RateMap = pseudo_inverse_rates,
     ) -> None:
         self.sim = sim
         model = sim.model
@@ -165,11 +188,9 @@ class SerialArm:
         self.speed_limits = np.asarray(speed_limits, dtype=float).copy()
         if self.speed_limits.shape != (len(ids),) or not np.all(self.speed_limits > 0):
             raise ValueError(f"need {len(ids)} positive speed limits, got {speed_limits}")
-        self.rate_map = rate_map
         self._lower, self._upper = self.joint_limits[:, 0].copy(), self.joint_limits[:, 1].copy()
         # Buffers of the Newton steps (no views kept: a pickled copy would not share them).
         self._jac = np.zeros((6, model.nv))
-        self._quat = np.empty(4)
         self._site_ids: dict[str, int] = {}
 
     @property
@@ -222,37 +243,26 @@ class SerialArm:
         i = self._site_id(site)
         T0 = self.sim.site_pose_at(i)
         q0 = self.sim.data.qpos[self._qpos].copy()
-        commanded = _displacement(twist, duration)
+        commanded = displacement(twist, duration)
         budget = self.speed_limits * duration
-        fraction, scale = 1.0, 1.0
+        fraction = 1.0
         step = self._newton(i, T0 @ commanded, q0, duration, duration * twist)
         peak = float((np.abs(step) / budget).max())
         if peak > 1.0:  # the farthest point D(s) of the path at the speed limits: peak(s) = 1
             for _ in range(_PATH_SEARCHES):
                 fraction /= peak
-                goal = T0 @ _displacement(twist, fraction * duration)
+                goal = T0 @ displacement(twist, fraction * duration)
                 step = self._newton(i, goal, q0, duration, None)
                 peak = float((np.abs(step) / budget).max())
                 if abs(peak - 1.0) < _NEWTON_TOLERANCE:
                     break
-        if peak > 1.0:  # not settled in _PATH_SEARCHES: the straight line, slowed uniformly
-            step, scale = step / peak, 1.0 / peak
-        lo, hi = self._lower - q0, self._upper - q0
-        hit = bool((step < lo).any() or (step > hi).any())
-        if hit:  # stop on the line at the first position limit
-            safe = np.where(step == 0.0, 1.0, step)
-            bound = np.where(step < 0.0, lo / safe, np.where(step > 0.0, hi / safe, np.inf))
-            cut = max(float(bound.min()), 0.0)
-            step, scale = step * cut, scale * cut
+        step, scale, hit = limited_step(step, q0, peak, self.joint_limits)
         self.sim.data.qpos[self._qpos] = q0 + step
         self.sim.data.qvel[self._dof] = step / duration
         self.sim.kinematics(duration)
         achieved = inverse(T0) @ self.sim.site_pose_at(i)
-        residual = inverse(commanded) @ achieved
-        rotation = np.zeros(3)
-        mujoco.mju_subQuat(rotation, _quat(residual[:3, :3]), _IDENTITY_QUAT)
-        error = np.array([norm(residual[:3, 3]), norm(rotation)])
-        return ServoReport(commanded, achieved, error, fraction * scale, hit)
+        error = tracking_error(commanded, achieved)
+        return ServoReport(commanded, achieved, error, fraction * float(scale), bool(hit))
 
     def solve_ik(
         self, site: str, T_world_site: np.ndarray, q0: np.ndarray, iterations: int = 200
@@ -262,9 +272,8 @@ class SerialArm:
         at the solution (or where the search stopped): call it during resets only."""
         self.set_configuration(q0)  # validates q0; every later q is clipped into the limits
         q, i = self.q, self._site_id(site)
-        target = T_world_site[:3, 3], _quat(T_world_site[:3, :3])
         for _ in range(iterations):
-            error = self._body_error(i, *target)
+            error = body_error(self.sim.site_pose_at(i), T_world_site)
             if np.abs(error).max() < 1e-9:
                 return q
             R = self.sim.data.site_xmat[i].reshape(3, 3)
@@ -285,32 +294,21 @@ class SerialArm:
         (``duration * twist`` for the commanded end point); the arm must be at ``q0`` then.
         The arm is left at the solution; the caller moves it to its final joints.
         """
-        data, target = self.sim.data, (goal[:3, 3], _quat(goal[:3, :3]))
+        data = self.sim.data
         if first is None:
             data.qpos[self._qpos] = q0
             self.sim.kinematics()
-            first = self._body_error(site, *target)
+            first = body_error(self.sim.site_pose_at(site), goal)
         error, step = first, np.zeros(q0.shape)
         for _ in range(_NEWTON_STEPS):
             if np.abs(error).max() < _NEWTON_TOLERANCE:
                 break
             R = data.site_xmat[site].reshape(3, 3)
-            step += self.rate_map(self._body_jacobian(site, R), error / duration) * duration
+            step += pseudo_inverse_rates(self._body_jacobian(site, R), error / duration) * duration
             data.qpos[self._qpos] = q0 + step
             self.sim.kinematics()
-            error = self._body_error(site, *target)
+            error = body_error(self.sim.site_pose_at(site), goal)
         return step
-
-    def _body_error(self, site: int, position: np.ndarray, quat: np.ndarray) -> np.ndarray:
-        """Body motion ``(R^T (p* - p), log(R^T R*))`` from the site's pose to the goal at
-        ``p* = position`` whose ``R*`` has the unit quaternion ``quat`` (:func:`_quat`, once
-        per goal)."""
-        data, xmat = self.sim.data, self.sim.data.site_xmat[site]
-        mujoco.mju_mat2Quat(self._quat, xmat)
-        error = np.empty(6)
-        mujoco.mju_subQuat(error[3:], quat, self._quat)
-        error[:3] = xmat.reshape(3, 3).T @ (position - data.site_xpos[site])
-        return error
 
     def _body_jacobian(self, site: int, R: np.ndarray) -> np.ndarray:
         """(6, n) body Jacobian of site index ``site`` whose world orientation is ``R``."""
@@ -373,14 +371,113 @@ def _index(addresses: np.ndarray) -> slice | np.ndarray:
     return addresses.copy()
 
 
-def _quat(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion (w, x, y, z) of the rotation matrix ``R``."""
-    quat = np.zeros(4)
-    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(R).ravel())
-    return quat
+def servo_batch(
+    kinematics: Kinematics,
+    q0: np.ndarray,
+    twist: np.ndarray,
+    duration: float,
+    speed_limits: np.ndarray,
+    joint_limits: np.ndarray,
+) -> tuple[np.ndarray, ServoReport]:
+    """:meth:`SerialArm.servo` of N arms: the body twists ``twist (N, 6)`` (m/s, rad/s) of their
+    sites held for ``duration`` s from the joints ``q0 (N, n)`` (rad), under the joint
+    ``speed_limits (n,)`` (rad/s) and ``joint_limits (n, 2)`` (rad), the sites evaluated by
+    ``kinematics`` (:data:`Kinematics`); returns the joints at the end of the period and the
+    batch's :class:`ServoReport`. The caller checks the twists (finite) and ``duration > 0``."""
+    N = len(q0)
+    rows = np.arange(N)
+    T0, J0 = kinematics(q0, rows)
+    commanded = displacement(twist, np.full(N, duration))
+    budget = speed_limits * duration
+    fraction = np.ones(N)
+    step = _newton_batch(kinematics, rows, T0 @ commanded, q0, duration, (J0, duration * twist))
+    peak = (np.abs(step) / budget).max(axis=1)
+    searching = peak > 1.0  # the farthest point D(s) of the path at the speed limits: peak(s) = 1
+    for _ in range(_PATH_SEARCHES if searching.any() else 0):
+        s = np.flatnonzero(searching)
+        if not s.size:
+            break
+        fraction[s] /= peak[s]
+        goal = T0[s] @ displacement(twist[s], fraction[s] * duration)
+        step[s] = _newton_batch(kinematics, s, goal, q0[s], duration, None)
+        peak[s] = (np.abs(step[s]) / budget).max(axis=1)
+        searching[s] = np.abs(peak[s] - 1.0) >= _NEWTON_TOLERANCE
+    step, scale, hit = limited_step(step, q0, peak, joint_limits)
+    q1 = q0 + step
+    achieved = inverse(T0) @ kinematics(q1, rows)[0]
+    report = ServoReport(
+        commanded, achieved, tracking_error(commanded, achieved), fraction * scale, hit
+    )
+    return q1, report
 
 
-def _displacement(twist: np.ndarray, t: float) -> np.ndarray:
+def _newton_batch(
+    kinematics: Kinematics,
+    rows: np.ndarray,
+    goal: np.ndarray,
+    q0: np.ndarray,
+    duration: float,
+    start: tuple[np.ndarray, np.ndarray] | None,
+) -> np.ndarray:
+    """:meth:`SerialArm._newton` of the copies ``rows``, goals ``goal (M, 4, 4)``: each copy's
+    steps end at its own tolerance. ``start``: the Jacobians at ``q0`` and the body motions to
+    ``goal``, when they are known."""
+    if start is None:
+        T, J = kinematics(q0, rows)
+        error = body_error(T, goal)
+    else:
+        J, error = start[0].copy(), start[1].copy()  # updated in place, per copy
+    step = np.zeros(q0.shape)
+    for _ in range(_NEWTON_STEPS):
+        m = np.flatnonzero(np.abs(error).max(axis=1) >= _NEWTON_TOLERANCE)  # settled stay so
+        if not m.size:
+            break
+        step[m] += pseudo_inverse_rates(J[m], error[m] / duration) * duration
+        T, J[m] = kinematics(q0[m] + step[m], rows[m])
+        error[m] = body_error(T, goal[m])
+    return step
+
+
+def displacement(twist: np.ndarray, t: Any) -> np.ndarray:
     """``D = [exp(t [w]x), t v]`` (docs/paper000.md §1.4): the site's target displacement after
-    ``t`` s."""
-    return pose(exp_so3(t * twist[3:]), t * twist[:3])
+    ``t`` s of the twist ``(v, w)``; ``(N, 4, 4)`` of ``twist (N, 6)`` and ``t (N,)``."""
+    t = np.asarray(t, dtype=float)
+    D = np.zeros((*twist.shape[:-1], 4, 4))
+    D[..., 3, 3] = 1.0
+    D[..., :3, :3] = exp_so3(t[..., None] * twist[..., 3:])
+    D[..., :3, 3] = t[..., None] * twist[..., :3]
+    return D
+
+
+def body_error(T: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """Body motion ``(R^T (p* - p), log(R^T R*))`` from the site pose ``T = (R, p)`` to the goal
+    ``(R*, p*)``: (6,) of 4x4 poses, (N, 6) of (N, 4, 4)."""
+    R_T = np.swapaxes(T[..., :3, :3], -1, -2)
+    translation = (R_T @ (goal[..., :3, 3] - T[..., :3, 3])[..., None])[..., 0]
+    return np.concatenate([translation, log_so3(R_T @ goal[..., :3, :3])], axis=-1)
+
+
+def limited_step(
+    step: np.ndarray, q0: np.ndarray, peak: Any, joint_limits: np.ndarray
+) -> tuple[np.ndarray, Any, Any]:
+    """``(step, speed scale, at a joint limit)`` of the joint ``step`` from ``q0`` whose largest
+    share of the speed budget is ``peak``: slowed uniformly where ``peak > 1`` (the path search
+    did not settle), then stopped on the line at the first position limit. ``(n,)`` or a batch
+    ``(N, n)`` (then ``peak (N,)``)."""
+    scale = 1.0 / np.maximum(peak, 1.0)
+    step = step * scale[..., None]
+    lo, hi = joint_limits[:, 0] - q0, joint_limits[:, 1] - q0
+    hit = ((step < lo) | (step > hi)).any(axis=-1)
+    if hit.any():
+        safe = np.where(step == 0.0, 1.0, step)
+        bound = np.where(step < 0.0, lo / safe, np.where(step > 0.0, hi / safe, np.inf))
+        cut = np.where(hit, np.maximum(bound.min(axis=-1), 0.0), 1.0)
+        step, scale = step * cut[..., None], scale * cut
+    return step, scale, hit
+
+
+def tracking_error(commanded: np.ndarray, achieved: np.ndarray) -> np.ndarray:
+    """``(||t||, ||log R||)`` (m, rad) of ``commanded^{-1} achieved``: (2,), or (N, 2)."""
+    residual = inverse(commanded) @ achieved
+    error = np.stack([residual[..., :3, 3], log_so3(residual[..., :3, :3])], axis=-2)
+    return np.sqrt(np.einsum("...ij,...ij->...i", error, error))

@@ -8,10 +8,13 @@ to ``J^+`` (docs/paper002.md §3.5). :func:`cartesian_velocity_limits` and
 :func:`nominal_velocity_limits` guarantee ``|v| <= v^M and |w| <= w^M  =>  |J^+ (v, w)|_2 <=
 q_dot_M``; :func:`joint_velocity_limits` guarantees the per-joint bound ``|J^+ (v, w)|_inf <=
 q_dot_M`` exactly (the tightest limits of that ratio); :func:`printed_velocity_limits` is the
-printed form, which guarantees nothing. Pure numpy.
+printed form, which guarantees nothing. Each takes one Jacobian ``(6, m)`` or a batch of them
+``(N, 6, m)`` (the batched environments: then ``(v^M, w^M)`` are ``(N,)`` arrays). Pure numpy.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 
@@ -33,10 +36,8 @@ def cartesian_velocity_limits(J: np.ndarray, qdot_max: float) -> tuple[float, fl
     """
     J = _check(J, qdot_max)
     U, sigma, _ = np.linalg.svd(J)
-    u, s_min = U[:, 5], sigma[5]
-    return float(qdot_max * s_min * np.linalg.norm(u[:3])), float(
-        qdot_max * s_min * np.linalg.norm(u[3:])
-    )
+    u, s_min = U[..., 5], sigma[..., 5]
+    return _pair(qdot_max * s_min * _norm(u[..., :3]), qdot_max * s_min * _norm(u[..., 3:]))
 
 
 def nominal_velocity_limits(
@@ -51,8 +52,9 @@ def nominal_velocity_limits(
     J = _check(J, qdot_max)
     v0, w0 = _nominal(nominal)
     J_pinv = np.linalg.pinv(J)
-    c = qdot_max / (np.linalg.norm(J_pinv[:, :3], 2) * v0 + np.linalg.norm(J_pinv[:, 3:], 2) * w0)
-    return float(c * v0), float(c * w0)
+    spectral = [np.linalg.norm(J_pinv[..., k], 2, axis=(-2, -1)) for k in (slice(3), slice(3, 6))]
+    c = qdot_max / (spectral[0] * v0 + spectral[1] * w0)
+    return _pair(c * v0, c * w0)
 
 
 def joint_velocity_limits(
@@ -70,9 +72,9 @@ def joint_velocity_limits(
     J = _check(J, qdot_max)
     v0, w0 = _nominal(nominal)
     J_pinv = np.linalg.pinv(J)
-    rows = np.linalg.norm(J_pinv[:, :3], axis=1) * v0 + np.linalg.norm(J_pinv[:, 3:], axis=1) * w0
-    c = qdot_max / float(np.max(rows))
-    return float(c * v0), float(c * w0)
+    rows = _norm(J_pinv[..., :3]) * v0 + _norm(J_pinv[..., 3:]) * w0
+    c = qdot_max / rows.max(axis=-1)
+    return _pair(c * v0, c * w0)
 
 
 def printed_velocity_limits(J: np.ndarray, qdot_max: float) -> tuple[float, float]:
@@ -84,10 +86,19 @@ def printed_velocity_limits(J: np.ndarray, qdot_max: float) -> tuple[float, floa
     """
     J = _check(J, qdot_max)
     U, sigma, _ = np.linalg.svd(J)
-    u, s_max = U[:, 0], sigma[0]
-    return float(qdot_max / s_max * np.linalg.norm(u[:3])), float(
-        qdot_max / s_max * np.linalg.norm(u[3:])
-    )
+    u, s_max = U[..., 0], sigma[..., 0]
+    return _pair(qdot_max / s_max * _norm(u[..., :3]), qdot_max / s_max * _norm(u[..., 3:]))
+
+
+def _norm(x: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(x, axis=-1)
+
+
+def _pair(v_max: np.ndarray, w_max: np.ndarray) -> tuple[Any, Any]:
+    """``(v^M, w^M)``: floats of one Jacobian, ``(N,)`` arrays of a batch."""
+    if np.ndim(v_max) == 0:
+        return float(v_max), float(w_max)
+    return v_max, w_max
 
 
 def _nominal(nominal: tuple[float, float]) -> tuple[float, float]:
@@ -99,12 +110,12 @@ def _nominal(nominal: tuple[float, float]) -> tuple[float, float]:
 
 def _check(J: np.ndarray, qdot_max: float) -> np.ndarray:
     J = np.asarray(J, dtype=float)
-    if J.ndim != 2 or J.shape[0] != 6 or J.shape[1] < 6:
+    if J.ndim not in (2, 3) or J.shape[-2] != 6 or J.shape[-1] < 6:
         raise ValueError(f"J must be a (6, m) Jacobian with m >= 6, got shape {J.shape}")
     if not np.all(np.isfinite(J)):
         raise ValueError("J contains NaN or inf")
     if not (np.isfinite(qdot_max) and qdot_max > 0):
         raise ValueError(f"qdot_max must be positive (rad/s), got {qdot_max!r}")
-    if np.linalg.matrix_rank(J) < 6:
+    if np.any(np.linalg.matrix_rank(J) < 6):
         raise ValueError("J is singular (rank < 6): no Cartesian speed keeps J^+ nu bounded")
     return J
