@@ -5,7 +5,7 @@ step. :class:`KinematicChain` reads the chain from the MuJoCo model the single e
 simulates (the fixed pose of each joint's body in its parent, the hinge about that body's z
 axis), so there is one description of the arm; MuJoCo's own update evaluates it one
 configuration at a time, this evaluates it on a leading batch axis (the same poses to rounding,
-tests/test_chain.py):
+tests/test_arm.py):
 
     T^world_{link_i}(q) = T^world_{link_{i-1}} O_i Rz(q_i),    T^world_site = T^world_{link_n} S,
 
