@@ -117,10 +117,11 @@ def test_bad_kwargs_raise_naming_them(kwargs, error):
 
 
 #: Board poses in the camera (rotation vector, rad; translation, m), centred on the optical
-#: axis: tilted through the camera plane (half the corners behind), a micron behind it, and
-#: 0.3 m behind it.
+#: axis: tilted through the camera plane (the corner rows at y = 0, 0.04, 0.08 m behind it,
+#: those at 0.12-0.20 m in front: the plane at y = 0.097 m, away from every row, so no corner
+#: is on it to rounding), a micron behind it, and 0.3 m behind it.
 BOARD_BEHIND = {
-    "through": ((1.2, 0.0, 0.0), (-0.16, -0.1, 0.0)),
+    "through": ((1.2, 0.0, 0.0), (-0.16, -0.1, -0.09)),
     "just behind": ((0.0, 0.0, 0.0), (-0.16, -0.1, -1e-6)),
     "behind": ((0.0, 0.0, 0.0), (-0.16, -0.1, -0.3)),
 }
