@@ -107,50 +107,33 @@ def log_so3(R: np.ndarray) -> np.ndarray:
 
 
 def _log_so3_batch(R: np.ndarray) -> np.ndarray:
-    """:func:`log_so3` of each of the rotations ``R (N, 3, 3)``: the same Shepperd cases, tie
-    order and series, on arrays (the batched environments' hot path)."""
+    """:func:`log_so3` of each of the rotations ``R (N, 3, 3)``: the one-matrix path's first
+    Shepperd case (``trace`` the largest: every rotation up to 90 deg, the batched servo's
+    Newton errors) on arrays, with its operations in its order; the one-matrix path itself
+    for the other rotations."""
     if R.ndim != 3 or R.shape[1:] != (3, 3):
         raise ValueError(f"rotations must have shape (3, 3) or (N, 3, 3), got {R.shape}")
     r00, r11, r22 = R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]
     trace = r00 + r11 + r22
-    a = R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]
-    b = R[:, 0, 1] + R[:, 1, 0], R[:, 0, 2] + R[:, 2, 0], R[:, 1, 2] + R[:, 2, 1]
-    case = np.where(
-        (trace >= r00) & (trace >= r11) & (trace >= r22),
-        0,
-        np.where((r00 >= r11) & (r00 >= r22), 1, np.where(r11 >= r22, 2, 3)),
+    first = (trace >= r00) & (trace >= r11) & (trace >= r22)
+    w = np.where(first, 0.5 * np.sqrt(np.maximum(1.0 + trace, 0.0)), 1.0)  # the others: below
+    d = 4 * w
+    x, y, z = (
+        (R[:, 2, 1] - R[:, 1, 2]) / d,
+        (R[:, 0, 2] - R[:, 2, 0]) / d,
+        (R[:, 1, 0] - R[:, 0, 1]) / d,
     )
-    big = 0.5 * np.sqrt(
-        np.maximum(
-            np.choose(
-                case,
-                [1.0 + trace, 1.0 + r00 - r11 - r22, 1.0 - r00 + r11 - r22, 1.0 - r00 - r11 + r22],
-            ),
-            0.0,
-        )
-    )
-    d = 4 * big
-    q = np.empty((len(R), 4))  # (w, x, y, z) of each case: the largest component is ``big``
-    q[:] = np.stack([big, a[0] / d, a[1] / d, a[2] / d], -1)  # case 0
-    for k, row in (
-        (1, (a[0] / d, big, b[0] / d, b[1] / d)),
-        (2, (a[1] / d, b[0] / d, big, b[2] / d)),
-        (3, (a[2] / d, b[1] / d, b[2] / d, big)),
-    ):
-        chosen = case == k
-        if chosen.any():
-            q[chosen] = np.stack(row, -1)[chosen]
-    q[q[:, 0] < 0.0] *= -1.0
-    w, v = q[:, 0], q[:, 1:]
-    s = np.sqrt((v * v).sum(-1))
-    small = s <= 1e-6 * w  # then w > 0.99
-    w_small, s_big = np.where(small, w, 1.0), np.where(small, 1.0, s)
+    s = np.sqrt(x * x + y * y + z * z)
+    small = s <= 1e-6 * w  # w >= 1/2 in this case
     factor = np.where(
         small,
-        2.0 / w_small * (1.0 - s * s / (3 * w_small * w_small)),
-        2.0 * np.arctan2(s, w) / s_big,
+        2.0 / w * (1.0 - s * s / (3 * w * w)),
+        2.0 * np.arctan2(s, w) / np.where(small, 1.0, s),
     )
-    return v * factor[:, None]
+    out = np.stack([x * factor, y * factor, z * factor], axis=-1)
+    for i in np.flatnonzero(~first).tolist():
+        out[i] = log_so3(R[i])
+    return out
 
 
 def norm(v: np.ndarray) -> float:
@@ -301,8 +284,17 @@ def pbvs_error(T_c_o: np.ndarray, T_cstar_o: np.ndarray) -> np.ndarray:
     ``T_c_o`` is the object in the current camera (e.g. from PnP), ``T_cstar_o`` the object in
     the desired camera (4x4, metres). Paper 000's MFPT error, resolved (docs/paper000.md §1.4 item
     2): ``y_t = R^c_o (R^{c*}_o)^T t^{c*}_o - t^c_o`` (m) and
-    ``y_r = log(R^{c*}_o (R^c_o)^T)`` (rad), i.e. ``-(t^c_{c*}, theta u^c_{c*})``.
+    ``y_r = log(R^{c*}_o (R^c_o)^T)`` (rad), i.e. ``-(t^c_{c*}, theta u^c_{c*})``. Either
+    pose may be a batch ``(N, 4, 4)``: then ``y`` is ``(N, 6)``.
     """
+    if T_c_o.ndim > 2 or T_cstar_o.ndim > 2:  # a batch (N, 4, 4): the same products per pose
+        R_co, t_co = T_c_o[..., :3, :3], T_c_o[..., :3, 3:]
+        R_so_T = np.swapaxes(T_cstar_o[..., :3, :3], -1, -2)
+        y_t = (R_co @ (R_so_T @ T_cstar_o[..., :3, 3:]) - t_co)[..., 0]
+        rotation = np.broadcast_to(
+            np.swapaxes(R_so_T, -1, -2) @ np.swapaxes(R_co, -1, -2), (*y_t.shape[:-1], 3, 3)
+        )
+        return np.concatenate([y_t, log_so3(np.ascontiguousarray(rotation))], axis=-1)
     R_co, t_co = T_c_o[:3, :3], T_c_o[:3, 3]
     R_so, t_so = T_cstar_o[:3, :3], T_cstar_o[:3, 3]
     y_t = R_co @ (R_so.T @ t_so) - t_co

@@ -23,6 +23,7 @@ from vsenvs.catalog import DECLARATIONS
 from vsenvs.envs.target_motion import human_like_motion
 
 ID, TRACKING = "vsenvs/IBVS3D-v1", "vsenvs/IBVS3DTracking-v1"
+PBVS = "vsenvs/PBVSArm-v1"
 ATOL = 1e-12
 #: What rl_zoo3 adds to every info once imported (it patches gymnasium's TimeLimit for the
 #: whole process, so a single env made after it reports them; the batch mimics the unpatched).
@@ -40,11 +41,12 @@ REALISM = {
     "max_lost_frames": 2,
     "context": "test",
 }
-CASES = {  # name: (ID, kwargs)
-    "realism": (ID, REALISM),
+CASES = {  # name: (ID, kwargs, largest action: beyond 1 some are clipped)
+    "realism": (ID, REALISM, 1.3),
     "visible context, no visibility check": (
         ID,
         {**REALISM, "context_visible": True, "check_visibility": False, "min_visible_points": 4},
+        1.3,
     ),
     "fixed plant, metric goal": (
         ID,
@@ -54,16 +56,32 @@ CASES = {  # name: (ID, kwargs)
             "goal": "metric",
             "initial_rotation_deg": 10.0,
         },
+        1.3,
     ),
-    "tracking, realism": (TRACKING, {**REALISM, "motion_speed": 4.0}),
-    "iiwa 7, realism": (ID, {**REALISM, "robot": "iiwa7"}),
+    "tracking, realism": (TRACKING, {**REALISM, "motion_speed": 4.0}, 1.3),
+    "iiwa 7, realism": (ID, {**REALISM, "robot": "iiwa7"}, 1.3),
     "iiwa 7, per-joint limits, slow joints": (
         ID,
         {"robot": "iiwa7", "velocity_limit_rule": "joint", "joint_speed_limit": 0.3},
+        1.3,
     ),
     "iiwa 7 tracking, the printed limits": (
         TRACKING,
         {**REALISM, "robot": "iiwa7", "velocity_limit_rule": "paper", "motion_speed": 4.0},
+        1.3,
+    ),
+    # The UR10e under actions beyond 0.35 of full scale reaches its wrist singularities, where
+    # the servo's Newton solves amplify the 1e-14 between MuJoCo's kinematics and the chain's
+    # (docs/vector.md, "Equivalence").
+    "PBVS, realism": (
+        PBVS,
+        {"latency": 0.15, "dropout": 0.2, "max_lost_frames": 2, "noise_px": 0.6, "context": "test"},
+        0.35,
+    ),
+    "PBVS, random mounting, visible context, metric goal": (
+        PBVS,
+        {"hand_eye": "random", "context_visible": True, "goal": "metric", "intrinsics_error": 0.02},
+        0.35,
     ),
 }
 
@@ -119,13 +137,13 @@ def pair(
 def test_a_seeded_batch_gives_the_episodes_of_single_environments(
     case: str, mode: AutoresetMode
 ) -> None:
-    env_id, kwargs = CASES[case]
+    env_id, kwargs, largest = CASES[case]
     batched, reference = pair(4, mode, env_id, max_episode_steps=40, **kwargs)
     assert batched.metadata["autoreset_mode"] == mode
     assert_same(batched.reset(seed=11), reference.reset(seed=11), "reset")
     rng, ends = np.random.default_rng(5), 0
     for t in range(130):  # past three time limits, with terminations between
-        actions = rng.uniform(-1.3, 1.3, (4, 6))  # some beyond the bounds: clipped alike
+        actions = rng.uniform(-largest, largest, (4, 6))  # beyond the bounds: clipped alike
         step, expected = batched.step(actions), reference.step(actions)
         assert_same(step, expected, f"step {t}")
         assert batched.observation_space.contains(step[0])
@@ -172,24 +190,27 @@ def test_the_spaces_are_the_single_environments_batched() -> None:
 
 def test_only_ids_with_a_batch_kernel_declare_a_vector_entry_point() -> None:
     declared = {d.id for d in DECLARATIONS.values() if d.vector_entry_point}
-    assert declared == {ID, TRACKING}
+    assert declared == {ID, TRACKING, PBVS}
     assert all(gym.spec(env_id).vector_entry_point is not None for env_id in declared)
 
 
 @pytest.mark.parametrize(
-    "kwargs, match",
+    "env_id, kwargs, match",
     [
-        ({"sensor": "rgbd"}, "sensor='points'"),
-        ({"robot": "ideal", "sensor": "rgbd"}, "sensor='points'"),
-        ({"robot": "ideal", "render_mode": "rgb_array"}, "does not render"),
-        ({"robot": "ideal", "obs_type": "pixels"}, "obs_type 'state'"),
-        ({"robot": "ideal", "autoreset_mode": "Disabled"}, "autoreset_mode"),
-        ({"robot": "ideal", "latency": 0.01}, "whole number of control periods"),
+        (ID, {"sensor": "rgbd"}, "sensor='points'"),
+        (ID, {"robot": "ideal", "sensor": "rgbd"}, "sensor='points'"),
+        (ID, {"robot": "ideal", "render_mode": "rgb_array"}, "does not render"),
+        (ID, {"robot": "ideal", "obs_type": "pixels"}, "obs_type 'state'"),
+        (ID, {"robot": "ideal", "autoreset_mode": "Disabled"}, "autoreset_mode"),
+        (ID, {"robot": "ideal", "latency": 0.01}, "whole number of control periods"),
+        (PBVS, {"sensor": "image"}, "sensor='keypoints'"),
+        (PBVS, {"error_coordinates": "euler"}, "error_coordinates='log'"),
+        (PBVS, {"obs_type": "state_pixels"}, "obs_type 'state'"),
     ],
 )
-def test_what_is_not_batched_is_a_clear_error(kwargs: dict, match: str) -> None:
+def test_what_is_not_batched_is_a_clear_error(env_id: str, kwargs: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
-        gym.make_vec(ID, 2, vectorization_mode="vector_entry_point", **kwargs)
+        gym.make_vec(env_id, 2, vectorization_mode="vector_entry_point", **kwargs)
 
 
 def test_num_envs_is_a_positive_int() -> None:

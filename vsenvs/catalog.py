@@ -212,6 +212,7 @@ declare(
         ({"sensor": "image"}, False),  # the default 1280x1024
         ({"sensor": "image", "image_size": (640, 480)}, False),
     ),
+    vector_entry_point="vsenvs.envs.pbvs_vector:PBVSVectorEnv",
     key_feature=_HAND_EYE_ANGLE,
 )
 declare(
@@ -313,7 +314,7 @@ declare(
     vector_entry_point="vsenvs.envs.ibvs3d_vector:IBVS3DVectorEnv",
     speed=(
         (_IDEAL, True),
-        ({"robot": "iiwa7", "sensor": "points"}, False),
+        ({"robot": "iiwa7", "sensor": "points"}, True),
         ({"robot": "ideal", "sensor": "rgbd"}, False),
     ),
     key_feature=_INTRINSICS_ERROR,

@@ -29,16 +29,14 @@ from vsenvs.envs.batched import BatchedServoEnv
 from vsenvs.envs.ibvs3d import IBVS3DEnv, point_errors
 from vsenvs.envs.ibvs3d_tracking import IBVS3DTrackingEnv
 from vsenvs.envs.target_motion import ScriptedObjectMotion, human_like_motion
-from vsenvs.robots.arm import servo_batch
+from vsenvs.robots.arm import ArmBatch, servo_info
 from vsenvs.robots.camera_devices import (
     CAMERA,
-    IIWA_JOINTS,
     VELOCITY_LIMIT_RULES,
     ArmCameraDevice,
     exceeds,
     rigid_motion,
 )
-from vsenvs.robots.chain import KinematicChain
 from vsenvs.sensors.channel import BatchChannel
 from vsenvs.sensors.devices import depth_scale, perceived_points
 
@@ -86,12 +84,8 @@ class IBVS3DVectorEnv(BatchedServoEnv):
         self.channel = BatchChannel(N, env.realism, env.enough_points, (n, 3), (n,))
         # (v^M, w^M) the next twists are judged against (the ideal device's: fixed, nominal).
         self.limits = np.tile(np.array(env.plant.nominal), (N, 1))
-        self.arm = isinstance(env.plant, ArmCameraDevice)
-        if self.arm:
-            assert isinstance(env.plant, ArmCameraDevice)
-            self.chain = KinematicChain.of(env.sim, IIWA_JOINTS)
-            self.camera_in_link = self.chain.tip(env.sim, CAMERA)
-            self.q = np.zeros((N, self.chain.n_joints))
+        plant = env.plant
+        self.arm = ArmBatch(plant.arm, N, CAMERA) if isinstance(plant, ArmCameraDevice) else None
         self.target_observed = np.zeros((N, 3 * n), dtype=np.float32)  # each copy's observed goal
 
     def _load(self, i: int) -> None:
@@ -99,9 +93,9 @@ class IBVS3DVectorEnv(BatchedServoEnv):
         streams = env.spawned
         self.T_world_camera[i] = env.plant.T_world_camera
         self.limits[i] = env.plant.limits
-        if self.arm:
+        if self.arm is not None:
             assert isinstance(env.plant, ArmCameraDevice)
-            self.q[i] = env.plant.arm.q
+            self.arm.load(i, env.plant.arm)
         self.world_points[i] = env.world_points
         self.goal_features[i] = env.goal_features
         self.target_observed[i] = env.target_observed
@@ -163,39 +157,22 @@ class IBVS3DVectorEnv(BatchedServoEnv):
 
     def _move_carrier(self, twist: np.ndarray, period: float) -> dict[str, np.ndarray]:
         """The carrier's ``move`` on the batch, and the limits of the next step; its info."""
-        if not self.arm:
+        if self.arm is None:
             self.T_world_camera = rigid_motion(self.T_world_camera, twist, period)
             return {}
-        env = self.copies[0]
-        plant = env.plant
+        plant = self.copies[0].plant
         assert isinstance(plant, ArmCameraDevice)
         # as ArmCameraDevice.move: this v makes the servo's end point exp(T nu^)
         v = exp_se3(period * twist)[:, :3, 3] / period
-        arm = plant.arm
-
-        def kinematics(q: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            return self.chain.site(q, self.camera_in_link)
-
-        q0 = self.q
-        self.q, report = servo_batch(
-            kinematics,
-            q0,
-            np.concatenate([v, twist[:, 3:]], axis=1),
-            period,
-            arm.speed_limits,
-            arm.joint_limits,
-        )
-        self.T_world_camera, J = self.chain.site(self.q, self.camera_in_link)
+        report = self.arm.servo(np.concatenate([v, twist[:, 3:]], axis=1), period)
+        self.T_world_camera, J = self.arm.site(self.arm.tip)
         v_max, w_max = VELOCITY_LIMIT_RULES[plant.rule](J, plant.qdot_max, plant.nominal)
         self.limits = np.stack(
             [np.minimum(v_max, plant.nominal[0]), np.minimum(w_max, plant.nominal[1])], axis=1
         )
-        return {
-            "joint_speed_scale": report.speed_scale,
-            "servo_tracking_error": report.tracking_error,
-            "at_joint_limit": report.at_joint_limit,
-            "joint_speed": np.abs(self.q - q0).max(axis=1) / period,
-        }
+        info = servo_info(report)
+        del info["saturated"]  # judged against the Cartesian limits, as ArmCameraDevice.act
+        return {**info, "joint_speed": np.abs(self.arm.qdot).max(axis=1)}
 
     def _move_object(self) -> None:
         """The disturbance part's ``advance`` on the batch (regulation: the object stays)."""

@@ -41,10 +41,12 @@ import numpy as np
 
 from controllers.geometry import exp_so3, inverse, log_so3
 from vsenvs.profiling import part
+from vsenvs.robots.chain import KinematicChain
 from vsenvs.sim import Simulation
 
 __all__ = [
     "ARM_DH",
+    "ArmBatch",
     "IIWA7_DH",
     "UR10E_DH",
     "DHParameters",
@@ -241,18 +243,18 @@ class SerialArm:
         if not duration > 0:
             raise ValueError(f"duration must be positive, got {duration}")
         i = self._site_id(site)
-        T0 = self.sim.site_pose_at(i)
+        T0, J0 = self.sim.site_pose_at(i), self.site_jacobian(site)
         q0 = self.sim.data.qpos[self._qpos].copy()
         commanded = displacement(twist, duration)
         budget = self.speed_limits * duration
         fraction = 1.0
-        step = self._newton(i, T0 @ commanded, q0, duration, duration * twist)
+        step = self._newton(i, T0 @ commanded, q0, duration, J0, duration * twist)
         peak = float((np.abs(step) / budget).max())
         if peak > 1.0:  # the farthest point D(s) of the path at the speed limits: peak(s) = 1
             for _ in range(_PATH_SEARCHES):
                 fraction /= peak
                 goal = T0 @ displacement(twist, fraction * duration)
-                step = self._newton(i, goal, q0, duration, None)
+                step = self._newton(i, goal, q0, duration, J0, body_error(T0, goal))
                 peak = float((np.abs(step) / budget).max())
                 if abs(peak - 1.0) < _NEWTON_TOLERANCE:
                     break
@@ -285,26 +287,29 @@ class SerialArm:
         return None
 
     def _newton(
-        self, site: int, goal: np.ndarray, q0: np.ndarray, duration: float, first: np.ndarray | None
+        self,
+        site: int,
+        goal: np.ndarray,
+        q0: np.ndarray,
+        duration: float,
+        J0: np.ndarray,
+        first: np.ndarray,
     ) -> np.ndarray:
         """Joint step ``q - q0`` placing ``site`` at ``goal`` (world pose): Newton's method on
         the site Jacobian from ``q0``, at most :data:`_NEWTON_STEPS` steps, to 1e-11 m / rad.
 
-        ``first`` is the body motion from the pose at ``q0`` to ``goal`` when it is known
-        (``duration * twist`` for the commanded end point); the arm must be at ``q0`` then.
-        The arm is left at the solution; the caller moves it to its final joints.
+        ``J0`` is the site Jacobian at ``q0`` and ``first`` the body motion from the pose there
+        to ``goal`` (``duration * twist`` for the commanded end point). The arm is left at the
+        solution; the caller moves it to its final joints.
         """
         data = self.sim.data
-        if first is None:
-            data.qpos[self._qpos] = q0
-            self.sim.kinematics()
-            first = body_error(self.sim.site_pose_at(site), goal)
-        error, step = first, np.zeros(q0.shape)
-        for _ in range(_NEWTON_STEPS):
+        J, error, step = J0, first, np.zeros(q0.shape)
+        for k in range(_NEWTON_STEPS):
             if np.abs(error).max() < _NEWTON_TOLERANCE:
                 break
-            R = data.site_xmat[site].reshape(3, 3)
-            step += pseudo_inverse_rates(self._body_jacobian(site, R), error / duration) * duration
+            if k:
+                J = self._body_jacobian(site, data.site_xmat[site].reshape(3, 3))
+            step += pseudo_inverse_rates(J, error / duration) * duration
             data.qpos[self._qpos] = q0 + step
             self.sim.kinematics()
             error = body_error(self.sim.site_pose_at(site), goal)
@@ -321,6 +326,48 @@ class SerialArm:
         if i is None:
             i = self._site_ids[site] = self.sim.name_id(mujoco.mjtObj.mjOBJ_SITE, site)
         return i
+
+
+class ArmBatch:
+    """The joints of N copies of one :class:`SerialArm`, servoed together at ``site`` by
+    :func:`servo_batch` on the arm's :class:`~vsenvs.robots.chain.KinematicChain` (the
+    batched environments, docs/vector.md).
+
+    Args:
+        arm: one copy's arm (its model, joints and limits are every copy's).
+        num: N.
+        site: the servoed site, fixed in the last link.
+    """
+
+    def __init__(self, arm: SerialArm, num: int, site: str) -> None:
+        self.chain = KinematicChain.of(arm.sim, arm.joint_names)
+        self.tip = self.chain.tip(arm.sim, site)
+        self.speed_limits, self.joint_limits = arm.speed_limits, arm.joint_limits
+        self.q = np.zeros((num, arm.n_joints))
+        self.qdot = np.zeros((num, arm.n_joints))
+
+    def load(self, i: int, arm: SerialArm) -> None:
+        """Continue copy ``i`` from ``arm`` (just reset, at rest)."""
+        self.q[i], self.qdot[i] = arm.q, 0.0
+
+    def servo(self, twist: np.ndarray, duration: float) -> ServoReport:
+        """:meth:`SerialArm.servo` of every copy: the site twists ``twist (N, 6)``."""
+        q0 = self.q
+        self.q, report = servo_batch(
+            lambda q, rows: self.chain.site(q, self.tip),
+            q0,
+            twist,
+            duration,
+            self.speed_limits,
+            self.joint_limits,
+        )
+        self.qdot = (self.q - q0) / duration
+        return report
+
+    def site(self, T_link_site: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(T^world_site (N, 4, 4), body Jacobian (N, 6, n))`` of the sites at
+        ``T_link_site`` ((4, 4) or one per copy) in the last link, at the copies' joints."""
+        return self.chain.site(self.q, T_link_site)
 
 
 class SiteServo:
@@ -354,7 +401,8 @@ class SiteServo:
 
 
 def servo_info(report: ServoReport) -> dict:
-    """The ``info`` entries of one servo call (see :class:`SiteServo`)."""
+    """The ``info`` entries of one servo call (see :class:`SiteServo`), or of a batch's
+    (arrays over the batch)."""
     return {
         "saturated": report.speed_scale < 1.0,
         "joint_speed_scale": report.speed_scale,
@@ -390,7 +438,7 @@ def servo_batch(
     commanded = displacement(twist, np.full(N, duration))
     budget = speed_limits * duration
     fraction = np.ones(N)
-    step = _newton_batch(kinematics, rows, T0 @ commanded, q0, duration, (J0, duration * twist))
+    step = _newton_batch(kinematics, rows, T0 @ commanded, q0, duration, J0, duration * twist)
     peak = (np.abs(step) / budget).max(axis=1)
     searching = peak > 1.0  # the farthest point D(s) of the path at the speed limits: peak(s) = 1
     for _ in range(_PATH_SEARCHES if searching.any() else 0):
@@ -399,7 +447,8 @@ def servo_batch(
             break
         fraction[s] /= peak[s]
         goal = T0[s] @ displacement(twist[s], fraction[s] * duration)
-        step[s] = _newton_batch(kinematics, s, goal, q0[s], duration, None)
+        first = body_error(T0[s], goal)
+        step[s] = _newton_batch(kinematics, s, goal, q0[s], duration, J0[s], first)
         peak[s] = (np.abs(step[s]) / budget).max(axis=1)
         searching[s] = np.abs(peak[s] - 1.0) >= _NEWTON_TOLERANCE
     step, scale, hit = limited_step(step, q0, peak, joint_limits)
@@ -417,16 +466,13 @@ def _newton_batch(
     goal: np.ndarray,
     q0: np.ndarray,
     duration: float,
-    start: tuple[np.ndarray, np.ndarray] | None,
+    J0: np.ndarray,
+    first: np.ndarray,
 ) -> np.ndarray:
-    """:meth:`SerialArm._newton` of the copies ``rows``, goals ``goal (M, 4, 4)``: each copy's
-    steps end at its own tolerance. ``start``: the Jacobians at ``q0`` and the body motions to
-    ``goal``, when they are known."""
-    if start is None:
-        T, J = kinematics(q0, rows)
-        error = body_error(T, goal)
-    else:
-        J, error = start[0].copy(), start[1].copy()  # updated in place, per copy
+    """:meth:`SerialArm._newton` of the copies ``rows``, goals ``goal (M, 4, 4)``, Jacobians
+    ``J0`` at ``q0`` and body motions ``first`` to the goals: each copy's steps end at its own
+    tolerance."""
+    J, error = J0.copy(), first.copy()  # updated in place, per copy
     step = np.zeros(q0.shape)
     for _ in range(_NEWTON_STEPS):
         m = np.flatnonzero(np.abs(error).max(axis=1) >= _NEWTON_TOLERANCE)  # settled stay so

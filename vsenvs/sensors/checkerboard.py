@@ -187,11 +187,34 @@ def keypoint_corners(
         raise ValueError(f"noise_px must be finite and non-negative, got {noise_px}")
     if noise_px > 0 and rng is None:
         raise ValueError("noise_px > 0 needs an rng (np.random.Generator)")
-    pixels, _, in_front = camera.project(transform_points(T_c_o, _corner_grid(board)))
-    if not (in_front.all() and camera.in_image(pixels).all()):
+    pixels, detected = projected_corners(T_c_o, camera, board)
+    if not detected:
         return None
     if noise_px > 0 and rng is not None:  # (rng is not None: checked above)
-        pixels = pixels + rng.normal(0.0, noise_px, size=pixels.shape)
+        pixels = with_pixel_noise(pixels, noise_px, rng)
+    return detector_pixels(pixels, camera, rounded)
+
+
+def projected_corners(
+    T_c_o: np.ndarray, camera: CameraModel, board: Checkerboard
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(pixels, detected)``: the true corners projected from ``T_c_o`` ((N, 2) of a 4x4 pose;
+    (B, N, 2) of (B, 4, 4)), and whether the board counts as detected (every corner in front
+    of the camera and in the image; a bool, or (B,))."""
+    grid = _corner_grid(board)
+    points = transform_points(T_c_o, np.broadcast_to(grid, (*T_c_o.shape[:-2], *grid.shape)))
+    pixels, _, in_front = camera.project(points)
+    return pixels, (in_front & camera.in_image(pixels)).all(axis=-1)
+
+
+def with_pixel_noise(pixels: np.ndarray, noise_px: float, rng: np.random.Generator) -> np.ndarray:
+    """``pixels`` plus Gaussian noise of ``noise_px`` px: one draw of ``rng`` per frame."""
+    return pixels + rng.normal(0.0, noise_px, size=pixels.shape)
+
+
+def detector_pixels(pixels: np.ndarray, camera: CameraModel, rounded: bool = True) -> np.ndarray:
+    """What an integer-pixel detector reports of ``pixels`` (any leading axes): rounded
+    (unless ``rounded=False``) and clipped to the image."""
     if rounded:
         pixels = np.rint(pixels)
     return pixels.clip(0, (camera.width - 1, camera.height - 1))
