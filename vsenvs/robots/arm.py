@@ -39,7 +39,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from controllers.geometry import exp_so3, inverse, log_so3
+from controllers.geometry import exp_so3, inverse, log_so3, norm
 from vsenvs.profiling import part
 from vsenvs.robots.chain import KinematicChain
 from vsenvs.sim import Simulation
@@ -497,8 +497,14 @@ def displacement(twist: np.ndarray, t: Any) -> np.ndarray:
 
 def body_error(T: np.ndarray, goal: np.ndarray) -> np.ndarray:
     """Body motion ``(R^T (p* - p), log(R^T R*))`` from the site pose ``T = (R, p)`` to the goal
-    ``(R*, p*)``: (6,) of 4x4 poses, (N, 6) of (N, 4, 4)."""
+    ``(R*, p*)``: (6,) of 4x4 poses (the rotation by MuJoCo's quaternion difference), (N, 6)
+    of (N, 4, 4) (by :func:`~controllers.geometry.log_so3` of a batch)."""
     R_T = np.swapaxes(T[..., :3, :3], -1, -2)
+    if T.ndim == 2:
+        error = np.empty(6)
+        mujoco.mju_subQuat(error[3:], _quat(goal[:3, :3]), _quat(T[:3, :3]))
+        error[:3] = R_T @ (goal[:3, 3] - T[:3, 3])
+        return error
     translation = (R_T @ (goal[..., :3, 3] - T[..., :3, 3])[..., None])[..., 0]
     return np.concatenate([translation, log_so3(R_T @ goal[..., :3, :3])], axis=-1)
 
@@ -510,8 +516,8 @@ def limited_step(
     share of the speed budget is ``peak``: slowed uniformly where ``peak > 1`` (the path search
     did not settle), then stopped on the line at the first position limit. ``(n,)`` or a batch
     ``(N, n)`` (then ``peak (N,)``)."""
-    scale = 1.0 / np.maximum(peak, 1.0)
-    step = step * scale[..., None]
+    slowed = np.maximum(peak, 1.0)
+    step, scale = step / slowed[..., None], 1.0 / slowed
     lo, hi = joint_limits[:, 0] - q0, joint_limits[:, 1] - q0
     hit = ((step < lo) | (step > hi)).any(axis=-1)
     if hit.any():
@@ -525,5 +531,20 @@ def limited_step(
 def tracking_error(commanded: np.ndarray, achieved: np.ndarray) -> np.ndarray:
     """``(||t||, ||log R||)`` (m, rad) of ``commanded^{-1} achieved``: (2,), or (N, 2)."""
     residual = inverse(commanded) @ achieved
-    error = np.stack([residual[..., :3, 3], log_so3(residual[..., :3, :3])], axis=-2)
-    return np.sqrt(np.einsum("...ij,...ij->...i", error, error))
+    t = residual[..., :3, 3]
+    if residual.ndim == 2:
+        rotation = np.zeros(3)
+        mujoco.mju_subQuat(rotation, _quat(residual[:3, :3]), _IDENTITY_QUAT)
+        return np.array([norm(t), norm(rotation)])
+    rotation = log_so3(residual[..., :3, :3])
+    return np.sqrt(np.stack([(t * t).sum(-1), (rotation * rotation).sum(-1)], axis=-1))
+
+
+_IDENTITY_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+def _quat(R: np.ndarray) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) of the rotation matrix ``R``."""
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(R).ravel())
+    return quat
