@@ -499,12 +499,12 @@ def body_error(T: np.ndarray, goal: np.ndarray) -> np.ndarray:
     """Body motion ``(R^T (p* - p), log(R^T R*))`` from the site pose ``T = (R, p)`` to the goal
     ``(R*, p*)``: (6,) of 4x4 poses (the rotation by MuJoCo's quaternion difference), (N, 6)
     of (N, 4, 4) (by :func:`~controllers.geometry.log_so3` of a batch)."""
-    R_T = np.swapaxes(T[..., :3, :3], -1, -2)
     if T.ndim == 2:
         error = np.empty(6)
         mujoco.mju_subQuat(error[3:], _quat(goal[:3, :3]), _quat(T[:3, :3]))
-        error[:3] = R_T @ (goal[:3, 3] - T[:3, 3])
+        error[:3] = T[:3, :3].T @ (goal[:3, 3] - T[:3, 3])
         return error
+    R_T = np.swapaxes(T[..., :3, :3], -1, -2)
     translation = (R_T @ (goal[..., :3, 3] - T[..., :3, 3])[..., None])[..., 0]
     return np.concatenate([translation, log_so3(R_T @ goal[..., :3, :3])], axis=-1)
 
