@@ -512,3 +512,21 @@ def test_a_board_jumping_out_of_the_search_region_is_found_in_the_whole_image(mo
     assert np.abs(base.board_camera._last - whole).max() < 0.01
     np.testing.assert_allclose(info["error_measured"], info["error_true"], atol=2e-3)
     env.close()
+
+
+def test_a_displacement_with_the_camera_turned_from_the_board_is_skipped_not_an_error():
+    """With the board out of view (a policy can turn the camera away), no displacement brings it
+    back into full view: the step goes on without one (``target_moved`` False) where it was a
+    ValueError that ended the run."""
+    env = gym.make("vsenvs/PBVSArmTracking-v1")
+    base = env.unwrapped
+    env.reset(seed=0)
+    T_c_world = inverse(base.sim.camera_pose("camera"))
+    away = base.T_world_board @ pose(np.eye(3), [0.6, 0.0, 0.0])  # 0.6 m along the board
+    base.set_target_pose(away)
+    base.disturbance._anchor = away
+    assert not base.fully_visible(T_c_world @ away)  # the case
+    for _ in range(base.max_lost_frames):
+        base.succeeded = True  # a displacement is drawn on success (displace_on_success)
+        _, _, terminated, _, info = env.step(np.zeros(6, np.float32))
+        assert not info["target_moved"] and not terminated

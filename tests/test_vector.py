@@ -23,8 +23,12 @@ from vsenvs.catalog import DECLARATIONS
 from vsenvs.envs.target_motion import human_like_motion
 
 ID, TRACKING = "vsenvs/IBVS3D-v1", "vsenvs/IBVS3DTracking-v1"
-PBVS = "vsenvs/PBVSArm-v1"
+PBVS, PBVS_TRACKING = "vsenvs/PBVSArm-v1", "vsenvs/PBVSArmTracking-v1"
+IBVS2D = "vsenvs/IBVS2DArm-v1"
 ATOL = 1e-12
+#: ... in pixels, for the tasks whose errors are (2-D IBVS): a pose's 1e-14 m times the focal
+#: length over the depth (about 1800 px/m on the rig of paper 000).
+ATOL_PX = 1e-10
 #: What rl_zoo3 adds to every info once imported (it patches gymnasium's TimeLimit for the
 #: whole process, so a single env made after it reports them; the batch mimics the unpatched).
 PATCHED_KEYS = ("TimeLimit.truncated", "_TimeLimit.truncated")
@@ -83,22 +87,48 @@ CASES = {  # name: (ID, kwargs, largest action: beyond 1 some are clipped)
         {"hand_eye": "random", "context_visible": True, "goal": "metric", "intrinsics_error": 0.02},
         0.35,
     ),
+    "PBVS tracking, moving board, realism": (
+        PBVS_TRACKING,
+        {"target_speed": (0.02, 0.05), "displacement_rate": 0.5, "latency": 0.15, "dropout": 0.1},
+        0.35,
+    ),
+    "PBVS tracking, displaced on success, random mounting": (  # about 20 displacements
+        PBVS_TRACKING,
+        {
+            "tolerance": (0.05, 0.1),
+            "hand_eye": "random",
+            "start_translation": 0.03,
+            "start_rotation": 0.05,
+        },
+        0.1,
+    ),
+    "2-D IBVS, realism, visible context": (
+        IBVS2D,
+        {
+            "latency": 0.15,
+            "dropout": 0.2,
+            "max_lost_frames": 2,
+            "context": "test",
+            "context_visible": True,
+        },
+        0.35,
+    ),
 }
 
 
-def assert_same(batched: Any, reference: Any, where: str = "") -> None:
+def assert_same(batched: Any, reference: Any, where: str = "", atol: float = ATOL) -> None:
     """``batched`` equals ``reference``: the same keys, shapes and dtypes; integers and
-    booleans equal, floats within :data:`ATOL`."""
+    booleans equal, floats within ``atol``."""
     if isinstance(reference, dict):
         reference = {k: v for k, v in reference.items() if k not in PATCHED_KEYS}
         assert set(batched) == set(reference), (where, sorted(set(batched) ^ set(reference)))
         for key in reference:
-            assert_same(batched[key], reference[key], f"{where}/{key}")
+            assert_same(batched[key], reference[key], f"{where}/{key}", atol)
         return
     if isinstance(reference, tuple):  # what reset or step returns
         assert len(batched) == len(reference), where
         for k, (x, y) in enumerate(zip(batched, reference, strict=True)):
-            assert_same(x, y, f"{where}[{k}]")
+            assert_same(x, y, f"{where}[{k}]", atol)
         return
     a, b = np.asarray(batched), np.asarray(reference)
     assert a.shape == b.shape and a.dtype == b.dtype, (where, a.shape, b.shape, a.dtype, b.dtype)
@@ -106,12 +136,12 @@ def assert_same(batched: Any, reference: Any, where: str = "") -> None:
         for x, y in zip(a, b, strict=True):
             assert (x is None) == (y is None), where
             if y is not None:
-                assert_same(x, y, where)
+                assert_same(x, y, where, atol)
     elif b.dtype == np.float64:
-        np.testing.assert_allclose(a, b, rtol=0, atol=ATOL, err_msg=where)
+        np.testing.assert_allclose(a, b, rtol=0, atol=atol, err_msg=where)
     elif b.dtype.kind == "f":  # values within ATOL may round to neighbouring float32s
         ulp = np.spacing(np.abs(b))
-        assert np.all(np.abs(a - b) <= ulp + ATOL), (where, a, b)
+        assert np.all(np.abs(a - b) <= ulp + atol), (where, a, b)
     else:
         np.testing.assert_array_equal(a, b, err_msg=where)
 
@@ -138,14 +168,15 @@ def test_a_seeded_batch_gives_the_episodes_of_single_environments(
     case: str, mode: AutoresetMode
 ) -> None:
     env_id, kwargs, largest = CASES[case]
+    atol = ATOL_PX if env_id == IBVS2D else ATOL
     batched, reference = pair(4, mode, env_id, max_episode_steps=40, **kwargs)
     assert batched.metadata["autoreset_mode"] == mode
-    assert_same(batched.reset(seed=11), reference.reset(seed=11), "reset")
+    assert_same(batched.reset(seed=11), reference.reset(seed=11), "reset", atol)
     rng, ends = np.random.default_rng(5), 0
     for t in range(130):  # past three time limits, with terminations between
         actions = rng.uniform(-largest, largest, (4, 6))  # beyond the bounds: clipped alike
         step, expected = batched.step(actions), reference.step(actions)
-        assert_same(step, expected, f"step {t}")
+        assert_same(step, expected, f"step {t}", atol)
         assert batched.observation_space.contains(step[0])
         ends += int((step[2] | step[3]).sum())
     assert ends >= 12  # every copy's time limit at least three times
@@ -190,7 +221,7 @@ def test_the_spaces_are_the_single_environments_batched() -> None:
 
 def test_only_ids_with_a_batch_kernel_declare_a_vector_entry_point() -> None:
     declared = {d.id for d in DECLARATIONS.values() if d.vector_entry_point}
-    assert declared == {ID, TRACKING, PBVS}
+    assert declared == {ID, TRACKING, PBVS, PBVS_TRACKING, IBVS2D}
     assert all(gym.spec(env_id).vector_entry_point is not None for env_id in declared)
 
 

@@ -212,7 +212,7 @@ declare(
         ({"sensor": "image"}, False),  # the default 1280x1024
         ({"sensor": "image", "image_size": (640, 480)}, False),
     ),
-    vector_entry_point="vsenvs.envs.pbvs_vector:PBVSVectorEnv",
+    vector_entry_point="vsenvs.envs.board_vector:PBVSVectorEnv",
     key_feature=_HAND_EYE_ANGLE,
 )
 declare(
@@ -229,6 +229,7 @@ declare(
     # is_success at an episode's end means "on target after the last displacement".
     train_kwargs={"sensor": "keypoints", "displace_on_success": False},
     speed=(({"sensor": "keypoints"}, False),),
+    vector_entry_point="vsenvs.envs.board_vector:PBVSTrackingVectorEnv",
     key_feature=_HAND_EYE_ANGLE,
 )
 
@@ -366,6 +367,7 @@ declare(
         ({"sensor": "keypoints"}, False),
         ({"sensor": "image", "image_size": (640, 480)}, False),
     ),
+    vector_entry_point="vsenvs.envs.board_vector:IBVS2DVectorEnv",
     key_feature=_INTRINSICS_ERROR,
 )
 

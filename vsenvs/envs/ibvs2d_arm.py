@@ -14,13 +14,14 @@ import gymnasium as gym
 import numpy as np
 
 from controllers import validate
-from vsenvs.camera import transform_points
+from vsenvs.camera import CameraModel, transform_points
 from vsenvs.contexts import ContextSpace
 from vsenvs.envs.board import ACTION_SCALE, BoardArmEnv, hand_eye_transform, mounting
 from vsenvs.envs.board import KWARG_BOUNDS as BOARD_BOUNDS
 from vsenvs.sensors.channel import Measurement, Reading
+from vsenvs.sensors.checkerboard import Checkerboard
 
-__all__ = ["KWARG_BOUNDS", "IBVS2DArmEnv"]
+__all__ = ["KWARG_BOUNDS", "IBVS2DArmEnv", "corner_features", "pixel_error"]
 
 #: ``success_tolerance`` (px): at most 10 px, far below the smallest largest-corner error a
 #: default start draws (a 0.2 m, 0.35 rad displacement: 63 px, the least of 150 seeded resets).
@@ -124,7 +125,8 @@ class IBVS2DArmEnv(BoardArmEnv):
     solved) with the perturbed one; the target is what that perception reports at the goal
     ("teach by showing"), so the error is still zero there. Public attributes:
     ``action_scale``, ``control_period``, ``hand_eye``, ``camera``, ``board``, ``n_points``,
-    ``target_depths`` (the goal's ``Z*``, m), ``T_cstar_o``, ``pixel_error_bound`` (px).
+    ``target_depths`` (the goal's ``Z*``, m), ``goal_pixels`` (the corners' true pixels at the
+    goal, (n, 2)), ``T_cstar_o``, ``pixel_error_bound`` (px).
 
     ## Version History
 
@@ -150,7 +152,7 @@ class IBVS2DArmEnv(BoardArmEnv):
         super().__init__("camera", H, ACTION_SCALE, **kwargs)
         self.n_points = n = self.board.cols * self.board.rows
         self.pixel_error_bound = 2.0 * FEATURE_BOUND * max(self.camera.fx, self.camera.fy)
-        self._goal_pixels = self._pixels(self.T_cstar_o)
+        self.goal_pixels = self._pixels(self.T_cstar_o)
         self._teach()
         bound = np.full(2 * n, FEATURE_BOUND, np.float32)
         self.observation_space = gym.spaces.Dict(
@@ -164,7 +166,7 @@ class IBVS2DArmEnv(BoardArmEnv):
     def _teach(self) -> None:
         """The target and its depths: what the perception reports at the goal (teach by
         showing), again whenever a context changes the perceived camera model."""
-        goal = self._features(self._goal_pixels, self.T_cstar_o)
+        goal = self._features(self.goal_pixels, self.T_cstar_o)
         self.target, self.target_depths = goal[: 2 * self.n_points], goal[2 * self.n_points :]
 
     # -- the context (docs/contexts.md) ----------------------------------------------------------
@@ -214,15 +216,33 @@ class IBVS2DArmEnv(BoardArmEnv):
         return self.camera.project(points)[0]
 
     def _pixel_error(self, T_c_o: np.ndarray) -> np.ndarray:
-        """``p_i - p*_i`` (n, 2) (px), components clipped to ``pixel_error_bound``; a corner at or
-        behind the camera plane (no pixel) is at the bound (class docstring, Episode End)."""
-        bound = self.pixel_error_bound
-        error = self._pixels(T_c_o) - self._goal_pixels
-        return np.clip(np.nan_to_num(error, nan=bound), -bound, bound)
+        return pixel_error(self.camera, self.board, T_c_o, self.goal_pixels, self.pixel_error_bound)
 
     def _features(self, pixels: np.ndarray, T_c_o: np.ndarray) -> np.ndarray:
-        """``(x_1, y_1, ..., x_n, y_n, Z_1, ..., Z_n)`` through the perception's camera model."""
-        K = self.board_camera.perceived
-        xy = (pixels - [K.cx, K.cy]) / [K.fx, K.fy]
-        depths = transform_points(T_c_o, self.board.object_points())[:, 2]
-        return np.concatenate([xy.ravel(), depths])
+        return corner_features(pixels, T_c_o, self.board_camera.perceived, self.board)
+
+
+def pixel_error(
+    camera: CameraModel,
+    board: Checkerboard,
+    T_c_o: np.ndarray,
+    goal_pixels: np.ndarray,
+    bound: float,
+) -> np.ndarray:
+    """``p_i - p*_i`` (n, 2) (px) of the true corners with the board at ``T_c_o`` (4x4, or a batch
+    (N, 4, 4): (N, n, 2)) from ``goal_pixels``, components clipped to ``bound``; a corner at or
+    behind the camera plane (no pixel) is at the bound (the class docstring, Episode End)."""
+    grid = board.object_points()
+    points = transform_points(T_c_o, np.broadcast_to(grid, (*T_c_o.shape[:-2], *grid.shape)))
+    error = camera.project(points)[0] - goal_pixels
+    return np.clip(np.nan_to_num(error, nan=bound), -bound, bound)
+
+
+def corner_features(
+    pixels: np.ndarray, T_c_o: np.ndarray, camera: CameraModel, board: Checkerboard
+) -> np.ndarray:
+    """``(x_1, y_1, ..., x_n, y_n, Z_1, ..., Z_n)`` of one frame's corner ``pixels`` through the
+    perception's camera model ``camera``, the depths from the PnP pose ``T_c_o``."""
+    xy = (pixels - [camera.cx, camera.cy]) / [camera.fx, camera.fy]
+    depths = transform_points(T_c_o, board.object_points())[:, 2]
+    return np.concatenate([xy.ravel(), depths])

@@ -165,7 +165,7 @@ class IBVS3DVectorEnv(BatchedServoEnv):
         # as ArmCameraDevice.move: this v makes the servo's end point exp(T nu^)
         v = exp_se3(period * twist)[:, :3, 3] / period
         report = self.arm.servo(np.concatenate([v, twist[:, 3:]], axis=1), period)
-        self.T_world_camera, J = self.arm.site(self.arm.tip)
+        self.T_world_camera, J = self.arm.site(self.arm.tips)
         v_max, w_max = VELOCITY_LIMIT_RULES[plant.rule](J, plant.qdot_max, plant.nominal)
         self.limits = np.stack(
             [np.minimum(v_max, plant.nominal[0]), np.minimum(w_max, plant.nominal[1])], axis=1

@@ -15,7 +15,6 @@ from controllers import validate
 from controllers.geometry import exp_so3, inverse, pose
 from vsenvs.envs.board import CAMERA, BoardArmEnv, random_displacement
 from vsenvs.envs.pbvs_arm import KWARG_BOUNDS, PBVSArmEnv
-from vsenvs.sampling import draw_until
 
 __all__ = ["BoardMotion", "PBVSArmTrackingEnv"]
 
@@ -49,8 +48,9 @@ class PBVSArmTrackingEnv(PBVSArmEnv):
     * **Displacements.** When the true error is within ``tolerance`` (1 mm, 0.001 rad), and at
       random instants (rate ``displacement_rate`` 1/s), the board is displaced by
       ``[exp(displacement[1] u), displacement[0] d]`` in its own frame (random unit ``d, u``;
-      redrawn until the board stays fully visible, a ``ValueError`` naming ``displacement``
-      after 200 draws). ``info["target_moved"]`` flags it.
+      redrawn until the board stays fully visible; when none of 200 draws does, as when a
+      policy has turned the camera from the board, it is not displaced). ``info["target_moved"]``
+      flags it.
     * **Continuous motion.** With ``target_speed = (v_max m/s, w_max rad/s)`` non-zero, the
       board also oscillates: ``T_o(t) = T_o(0) [exp(sin(W t) a_r u'), sin(W t) a_t d']`` with
       ``W = 2 pi / target_period``, ``a_t = v_max / W``, ``a_r = w_max / W``, so its body
@@ -174,13 +174,13 @@ class BoardMotion:
         moved = bool(on_success or rng.random() < chance)
         if moved:
             T_c_world = inverse(env.sim.camera_pose(CAMERA))
-            self._anchor = draw_until(
-                lambda: self._anchor @ random_displacement(rng, *self.displacement),
-                lambda anchor: env.fully_visible(T_c_world @ anchor),
-                MAX_DRAWS,
-                f"board displacement {self.displacement} (m, rad) that keeps the board in "
-                "view (reduce displacement)",
-            )
+            for _ in range(MAX_DRAWS):
+                anchor = self._anchor @ random_displacement(rng, *self.displacement)
+                if env.fully_visible(T_c_world @ anchor):
+                    self._anchor = anchor
+                    break
+            else:  # the camera has turned from the board: no displacement keeps it in view
+                moved = False
         self._steps += 1
         W = 2.0 * np.pi / self.target_period
         s = np.sin(W * self._steps * env.control_period)

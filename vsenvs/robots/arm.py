@@ -341,20 +341,23 @@ class ArmBatch:
 
     def __init__(self, arm: SerialArm, num: int, site: str) -> None:
         self.chain = KinematicChain.of(arm.sim, arm.joint_names)
-        self.tip = self.chain.tip(arm.sim, site)
+        self.site_name = site
+        #: Each copy's servoed site in the last link (a camera's mounting changes at resets).
+        self.tips = np.tile(self.chain.tip(arm.sim, site), (num, 1, 1))
         self.speed_limits, self.joint_limits = arm.speed_limits, arm.joint_limits
         self.q = np.zeros((num, arm.n_joints))
         self.qdot = np.zeros((num, arm.n_joints))
 
     def load(self, i: int, arm: SerialArm) -> None:
-        """Continue copy ``i`` from ``arm`` (just reset, at rest)."""
+        """Continue copy ``i`` from ``arm`` (just reset, at rest, its mounting in its model)."""
         self.q[i], self.qdot[i] = arm.q, 0.0
+        self.tips[i] = self.chain.tip(arm.sim, self.site_name)
 
     def servo(self, twist: np.ndarray, duration: float) -> ServoReport:
         """:meth:`SerialArm.servo` of every copy: the site twists ``twist (N, 6)``."""
         q0 = self.q
         self.q, report = servo_batch(
-            lambda q, rows: self.chain.site(q, self.tip),
+            lambda q, rows: self.chain.site(q, self.tips[rows]),
             q0,
             twist,
             duration,
