@@ -76,7 +76,8 @@ class EpisodeResult:
     (``"held"``) it was still on target at the last step, and the episode did not end in a
     failure (terminated off target: a lost target, a joint limit, leaving the region); so a
     tracking episode, which success never ends, that acquires the target and later loses it
-    is a failure (its ``time_to_tolerance``, the first step on target, None).
+    is a failure. ``time_to_tolerance``: to the first step on target, or where the target
+    keeps moving to the step from which it stayed on target (None for a failure).
 
     Errors are ``info[job.error_key]`` (a scalar the env reports, e.g. the translation error
     in m), or the norm of ``info["error_true"]`` when the job names no key; speeds are norms

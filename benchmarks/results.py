@@ -272,9 +272,9 @@ def summary(compare: dict[str, Any], robust: dict[str, Any]) -> str:
         "",
         f'Each policy on {len(plants)} plants drawn from each task\'s `"test"` contexts '
         "(one episode each, seeds 0 to K-1), beside its nominal episodes and the worst plant "
-        "`benchmarks robust` found in the context box (its time to tolerance, or on a task that "
-        "holds its target the time from which it stayed on target, with the fast sensor the "
-        "agents train on; the PBVS tracking task's board stays put there).",
+        "`benchmarks robust` found in the context box (times to tolerance, or on a task that "
+        "holds its target the time from which it stayed on target, in both; the worst plant "
+        "with the fast sensor the agents train on and the PBVS tracking task's board kept still).",
     ]
     for env_id, policies in rows.items():
         tracking = DECLARATIONS[env_id].task.kind == "tracking"

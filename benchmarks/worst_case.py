@@ -83,7 +83,7 @@ def play(
     under ``policy``, its time to tolerance, objective and envelope. Its success is the task's
     rule (:func:`vsenvs.catalog.episode_success`): a tracking task that holds its target
     must still be on target at the last step, and its time is then the time from which it
-    stayed on target (the first step on target says little of a reference that moves)."""
+    stayed on target, as in ``compare``."""
     env = gym.make(env_id, context=context, **env_kwargs(env_id))
     period = float(env.unwrapped.control_period)
     limit = env.spec.max_episode_steps * period
@@ -112,8 +112,6 @@ def play(
     first = episode_success(rule, on_target, terminated)
     if first is not None:
         outcome = "success"
-        if rule == "held":  # held from the step after the last one off target
-            first = max((k + 1 for k, hit in enumerate(on_target) if not hit), default=0)
     elif outcome == "time limit" and any(on_target):
         outcome = "off target at the end"
     time_s = None if first is None else (first + 1) * period

@@ -276,12 +276,15 @@ def test_speed_times_ppo_on_a_batch_beside_a_trivial_batch_and_single_envs():
     ],
 )
 def test_an_episode_is_a_success_under_its_task_rule(on_target, ends, reached, held):
+    """A success counts from the first step on target, or where the target keeps moving
+    (``"held"``) from the step after the last one off target."""
     from vsenvs.catalog import episode_success
 
     first = next((k for k, hit in enumerate(on_target) if hit), None)
-    for rule, success in (("reached", reached), ("held", held)):
+    kept = max((k + 1 for k, hit in enumerate(on_target) if not hit), default=0)
+    for rule, success, since in (("reached", reached, first), ("held", held, kept)):
         step = episode_success(rule, on_target, ends == "terminated")
-        assert step == (first if success else None), rule
+        assert step == (since if success else None), rule
     with pytest.raises(ValueError, match="rule must be one of"):
         episode_success("once", on_target, False)
 

@@ -38,18 +38,22 @@ LATENCY = "vsenvs.wrappers:ActionLatency"
 
 
 def episode_success(rule: str, on_target: Sequence[bool], terminated: bool) -> int | None:
-    """The first step on target of an episode that is a success under ``rule``
-    (:attr:`Declaration.success`), None for one that is not.
+    """The step from which an episode that is a success under ``rule``
+    (:attr:`Declaration.success`) counts as on target, None for one that is not.
 
     ``on_target`` is ``info["is_success"]`` of each step; ``terminated``, that the episode
     ended before its time limit. Ending off target before the time limit is a failure,
-    whatever came before; ``"reached"`` then asks for a step on target, ``"held"`` for the
-    last one.
+    whatever came before; ``"reached"`` then asks for a step on target and counts from the
+    first, ``"held"`` asks for the last and counts from the step after the last one off
+    target (from when it stayed on target: the first step on target says little of a
+    reference that keeps moving).
     """
     if rule not in SUCCESS_RULES:
         raise ValueError(f"rule must be one of {SUCCESS_RULES}, got {rule!r}")
     if not on_target or (terminated or rule == "held") and not on_target[-1]:
         return None
+    if rule == "held":
+        return max((k + 1 for k, hit in enumerate(on_target) if not hit), default=0)
     return next((k for k, hit in enumerate(on_target) if hit), None)
 
 
