@@ -25,7 +25,7 @@ arrays with ``_key`` masks. Batched environments observe states only and do not 
 from __future__ import annotations
 
 from abc import abstractmethod
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -45,19 +45,33 @@ class BatchedServoEnv(VectorEnv):
     docstring).
 
     Args:
-        make: builds one copy (the single environment, unwrapped).
         num_envs: N, at least 1.
         max_episode_steps: the time limit of each copy's episodes (None: none).
         autoreset_mode: one of :data:`AUTORESET_MODES` (or its value string).
+        **kwargs: the single environment's (each copy is ``TASK(**kwargs)``); a kwarg of
+            :attr:`BATCHED` at another value is a ``ValueError`` (that configuration is not
+            batched: ``vectorization_mode="sync"`` vectorizes it).
     """
+
+    #: The single environment a copy is (its class).
+    TASK: Callable[..., ServoEnv]
+    #: The kwargs the batch needs at these values (their defaults here).
+    BATCHED: Mapping[str, str] = {}
 
     def __init__(
         self,
-        make: Callable[[], ServoEnv],
         num_envs: int,
-        max_episode_steps: int | None,
+        max_episode_steps: int | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        **kwargs: Any,
     ) -> None:
+        name = getattr(self.TASK, "__name__", "task")
+        for key, batched in self.BATCHED.items():
+            if kwargs.get(key, batched) != batched:
+                raise ValueError(
+                    f"the batched {name} needs {key}={batched!r}, got {kwargs[key]!r}: use "
+                    "gym.make_vec(..., vectorization_mode='sync') for the others"
+                )
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
             raise TypeError(f"num_envs must be an int, got {num_envs!r}")
         if num_envs < 1:
@@ -67,7 +81,7 @@ class BatchedServoEnv(VectorEnv):
         if mode not in modes:
             raise ValueError(f"autoreset_mode must be one of {list(modes)}, got {autoreset_mode!r}")
         self.autoreset_mode = modes[mode]
-        self.copies: Sequence[ServoEnv] = [make() for _ in range(int(num_envs))]
+        self.copies: Sequence[ServoEnv] = [self.TASK(**kwargs) for _ in range(int(num_envs))]
         single = self.copies[0]
         if single.render_mode is not None or single.obs_type != "state":
             raise ValueError(
@@ -86,6 +100,11 @@ class BatchedServoEnv(VectorEnv):
             "autoreset_mode": self.autoreset_mode,
         }
         self.render_mode = None
+        names = single.context_space.names
+        #: Each copy's context (feature arrays), its normalised form, its ``noise`` stream.
+        self.context = {name: np.zeros(self.num_envs) for name in names}
+        self.context_observation = np.zeros((self.num_envs, len(names)), dtype=np.float32)
+        self._noise: list[np.random.Generator | None] = [None] * self.num_envs
         self._elapsed = np.zeros(self.num_envs, dtype=int)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._observation: Any = None  # the last batch of observations (None: before a reset)
@@ -93,7 +112,8 @@ class BatchedServoEnv(VectorEnv):
     # -- hooks a task implements -------------------------------------------------------------
     @abstractmethod
     def _load(self, i: int) -> None:
-        """Copy the state of copy ``i``, just reset, into the batch arrays."""
+        """Copy the state of copy ``i``, just reset, into the batch arrays (its context and
+        ``noise`` stream are loaded)."""
 
     @abstractmethod
     def _advance(
@@ -165,8 +185,14 @@ class BatchedServoEnv(VectorEnv):
     # -- helpers -----------------------------------------------------------------------------
     def _reset_copy(self, i: int, seed: int | None, options: dict[str, Any] | None) -> dict:
         """Reset copy ``i`` (its observation written into the batch's); its reset ``info``."""
-        observation, info = self.copies[i].reset(seed=seed, options=options)
+        env = self.copies[i]
+        observation, info = env.reset(seed=seed, options=options)
         _put(self._observation, i, observation)
+        for name, value in (env.context or {}).items():
+            self.context[name][i] = value
+        if env.context_visible:
+            self.context_observation[i] = env.context_observation
+        self._noise[i] = env.spawned.noise
         self._load(i)
         self._elapsed[i] = 0
         return info

@@ -22,7 +22,6 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
-from gymnasium.vector import AutoresetMode
 
 from controllers.geometry import inverse, pbvs_error
 from vsenvs.envs.batched import BatchedServoEnv
@@ -50,38 +49,17 @@ class BoardArmVectorEnv(BatchedServoEnv):
     :class:`~vsenvs.envs.batched.BatchedServoEnv`'s."""
 
     copies: Sequence[BoardArmEnv]
-    #: The single environment a copy is (its class).
-    TASK: Callable[..., BoardArmEnv]
-    #: The kwargs the batch needs at these values (the others are the single environment's).
-    BATCHED: dict[str, str] = {"sensor": "keypoints"}
+    BATCHED = {"sensor": "keypoints"}
 
-    def __init__(
-        self,
-        num_envs: int,
-        max_episode_steps: int | None = None,
-        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-        **kwargs: Any,
-    ) -> None:
-        for key, batched in self.BATCHED.items():
-            if kwargs.get(key, batched) != batched:
-                raise ValueError(
-                    f"the batched {self.TASK.__name__} needs {key}={batched!r}, got "
-                    f"{kwargs[key]!r}: use gym.make_vec(..., vectorization_mode='sync') for the "
-                    "others"
-                )
-        task = self.TASK
-        super().__init__(lambda: task(**kwargs), num_envs, max_episode_steps, autoreset_mode)
+    def __init__(self, num_envs: int, **kwargs: Any) -> None:
+        super().__init__(num_envs, **kwargs)
         env, N = self.copies[0], self.num_envs
-        names = env.context_space.names
         site = env.plant.site  # type: ignore[attr-defined]
         self.arm = ArmBatch(env.arm, N, site)
         self.camera_in_link = np.tile(np.eye(4), (N, 1, 1))  # each copy's hand-eye mounting
         self.T_world_board = np.tile(np.eye(4), (N, 1, 1))
         self.noise_px = np.zeros(N)
         self.perceived = [env.board_camera.perceived] * N
-        self.context = {name: np.zeros(N) for name in names}
-        self.context_observation = np.zeros((N, len(names)), dtype=np.float32)
-        self._noise: list[np.random.Generator | None] = [None] * N
         self.channel = BatchChannel(N, env.realism, lambda seen: seen, self._value_shape(env), ())
 
     # -- what a task adds --------------------------------------------------------------------
@@ -110,11 +88,6 @@ class BoardArmVectorEnv(BatchedServoEnv):
         self.T_world_board[i] = env.T_world_board
         self.noise_px[i] = env.board_camera.noise_px
         self.perceived[i] = env.board_camera.perceived
-        for name, value in (env.context or {}).items():
-            self.context[name][i] = value
-        if env.context_visible:
-            self.context_observation[i] = env.context_observation
-        self._noise[i] = env.spawned.noise
         self.channel.load(i, env.channel, env.spawned.dropout)
 
     def _advance(

@@ -17,11 +17,10 @@ sensor's depth noise drawn from each copy's ``noise`` stream
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
-from gymnasium.vector import AutoresetMode
 
 from controllers.geometry import exp_se3, inverse
 from vsenvs.camera import transform_points
@@ -40,47 +39,27 @@ from vsenvs.robots.camera_devices import (
 from vsenvs.sensors.channel import BatchChannel
 from vsenvs.sensors.devices import depth_scale, perceived_points
 
-__all__ = ["BATCHED", "IBVS3DTrackingVectorEnv", "IBVS3DVectorEnv"]
-
-#: The sensor the batch advances with array operations (the rendered ``"rgbd"`` sensor is not
-#: batched: ``vectorization_mode="sync"`` vectorizes it).
-BATCHED = {"sensor": "points"}
+__all__ = ["IBVS3DTrackingVectorEnv", "IBVS3DVectorEnv"]
 
 
 class IBVS3DVectorEnv(BatchedServoEnv):
-    """``num_envs`` copies of :class:`~vsenvs.envs.ibvs3d.IBVS3DEnv` with ``sensor="points"``,
-    advanced together (module docstring); ``max_episode_steps`` and
-    ``autoreset_mode`` as :class:`~vsenvs.envs.batched.BatchedServoEnv`'s."""
+    """``num_envs`` copies of :class:`~vsenvs.envs.ibvs3d.IBVS3DEnv` with ``sensor="points"``
+    (the rendered ``"rgbd"`` sensor is not batched), advanced together (module docstring);
+    the arguments as :class:`~vsenvs.envs.batched.BatchedServoEnv`'s."""
 
     copies: Sequence[IBVS3DEnv]
-    #: The single environment a copy is.
-    TASK: type[IBVS3DEnv] = IBVS3DEnv
+    TASK: Callable[..., IBVS3DEnv] = IBVS3DEnv
+    BATCHED = {"sensor": "points"}
 
-    def __init__(
-        self,
-        num_envs: int,
-        max_episode_steps: int | None = None,
-        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-        **kwargs: Any,
-    ) -> None:
-        if kwargs.get("sensor", "points") != BATCHED["sensor"]:
-            raise ValueError(
-                f"the batched {self.TASK.__name__} needs sensor='points', got "
-                f"{kwargs['sensor']!r}: use gym.make_vec(..., vectorization_mode='sync') for the "
-                "RGB-D sensor"
-            )
-        task = self.TASK
-        super().__init__(lambda: task(**kwargs), num_envs, max_episode_steps, autoreset_mode)
+    def __init__(self, num_envs: int, **kwargs: Any) -> None:
+        super().__init__(num_envs, **kwargs)
         env, N = self.copies[0], self.num_envs
-        n, names = env.n_points, env.context_space.names
+        n = env.n_points
         self.T_world_camera = np.tile(np.eye(4), (N, 1, 1))
         self.world_points = np.zeros((N, n, 3))
         self.goal_features = np.zeros((N, n, 3))
         self.seen_as = np.tile(np.eye(3), (N, 1, 1))
         self.depth_noise = np.zeros(N)
-        self.context = {name: np.zeros(N) for name in names}
-        self.context_observation = np.zeros((N, len(names)), dtype=np.float32)
-        self._noise: list[np.random.Generator | None] = [None] * N
         self.channel = BatchChannel(N, env.realism, env.enough_points, (n, 3), (n,))
         # (v^M, w^M) the next twists are judged against (the ideal device's: fixed, nominal).
         self.limits = np.tile(np.array(env.plant.nominal), (N, 1))
@@ -101,11 +80,6 @@ class IBVS3DVectorEnv(BatchedServoEnv):
         self.target_observed[i] = env.target_observed
         self.seen_as[i] = env.point_camera.seen_as
         self.depth_noise[i] = env.point_camera.depth_noise
-        for name, value in (env.context or {}).items():
-            self.context[name][i] = value
-        if env.context_visible:
-            self.context_observation[i] = env.context_observation
-        self._noise[i] = streams.noise
         self.channel.load(i, env.channel, streams.dropout)
 
     def _advance(
