@@ -11,10 +11,11 @@ medians of ``--repeats`` timed blocks, beside ratios measured in the same run:
 * for the training configurations, SB3 PPO's training steps/s on the env (2 envs, MLP) over
   PPO's on a trivial env with the same spaces (the learner's own cost).
 
-Then ``gym.make_vec`` of the training configurations at N = 1, 16, 64 and 256
-(``--vector-sizes``): sync (N copies stepped one after another in one process) and, where the
-ID has one, the native batch (``vector_entry_point``, docs/vector.md); and SB3 PPO with 16
-copies on the batch, on a trivial batch with its spaces and on a DummyVecEnv of single envs.
+Then ``gym.make_vec`` at N = 1, 16, 64 and 256 (``--vector-sizes``) of the training
+configurations and of every other configuration a native batch takes (:func:`batchable`): sync
+(N copies stepped one after another in one process) and, where the ID has one, the native batch
+(``vector_entry_point``, docs/vector.md); and SB3 PPO with 16 copies on the batch of each
+training configuration, on a trivial batch with its spaces and on a DummyVecEnv of single envs.
 Then the time split of ``vsenvs/PBVSArm-v1``'s step in closed loop against its floors
 (:mod:`benchmarks.split`).
 
@@ -119,6 +120,17 @@ def vector_rates(
     rate = _median_rate(block, repeats)
     venv.close()
     return rate
+
+
+def batchable(env_id: str, kwargs: dict) -> bool:
+    """Whether the ID's native batch takes the configuration ``kwargs``."""
+    if gym.spec(env_id).vector_entry_point is None:
+        return False
+    try:
+        gym.make_vec(env_id, num_envs=1, vectorization_mode=BATCHED, **kwargs).close()
+    except (gym.error.Error, ValueError):
+        return False
+    return True
 
 
 #: PPO's ``n_envs`` on the vector envs (the batch, a trivial batch, a DummyVecEnv of singles).
@@ -397,7 +409,8 @@ def main(argv: list[str]) -> int:
         rows[(env_id, tuple(kwargs.items()))] = measure_row(env_id, kwargs, ppo, args)
     vector: dict[tuple, float | None] = {}
     trained = [(env_id, kwargs) for env_id, kwargs, ppo in ROWS if ppo]
-    grid = list(itertools.product(trained, ("sync", BATCHED), args.vector_sizes))
+    vectored = trained + [(i, kw) for i, kw, ppo in ROWS if not ppo and batchable(i, kw)]
+    grid = list(itertools.product(vectored, ("sync", BATCHED), args.vector_sizes))
     for (env_id, kwargs), mode, n in tqdm(grid, desc="vector"):
         steps = max(args.steps * 4 // n, 4)
         rate = vector_rates(env_id, kwargs, n, mode, steps, args.repeats)

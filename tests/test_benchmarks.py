@@ -323,3 +323,13 @@ def test_a_declaration_with_an_unknown_success_rule_is_refused():
     with pytest.raises(ValueError, match="success must be one of"):
         declare(id="vsenvs/Nowhere-v1", kind="tracking", success="once", **fields)
     assert "vsenvs/Nowhere-v1" not in DECLARATIONS
+
+
+def test_speed_times_every_configuration_a_native_batch_takes():
+    """The vector rows of ``speed``: a batched ID's configurations its batch takes, not those
+    it refuses (a rendered sensor), nor an ID without a batch."""
+    from benchmarks import speed
+
+    assert speed.batchable("vsenvs/IBVS2DArm-v1", {"sensor": "keypoints"})
+    assert not speed.batchable("vsenvs/IBVS2DArm-v1", {"sensor": "image"})
+    assert not speed.batchable("vsenvs/CableRobot-v1", {"sensor": "position"})
