@@ -39,7 +39,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from controllers.geometry import exp_so3, inverse, log_so3, norm
+from controllers.geometry import exp_so3, inverse, log_so3, norm, pose
 from vsenvs.profiling import part
 from vsenvs.robots.chain import KinematicChain
 from vsenvs.sim import Simulation
@@ -302,7 +302,7 @@ class SerialArm:
         to ``goal`` (``duration * twist`` for the commanded end point). The arm is left at the
         solution; the caller moves it to its final joints.
         """
-        data = self.sim.data
+        data, target = self.sim.data, (goal[:3, 3], _quat(goal[:3, :3]))
         J, error, step = J0, first, np.zeros(q0.shape)
         for k in range(_NEWTON_STEPS):
             if np.abs(error).max() < _NEWTON_TOLERANCE:
@@ -312,7 +312,7 @@ class SerialArm:
             step += pseudo_inverse_rates(J, error / duration) * duration
             data.qpos[self._qpos] = q0 + step
             self.sim.kinematics()
-            error = body_error(self.sim.site_pose_at(site), goal)
+            error = _error_to(data.site_xmat[site].reshape(3, 3), data.site_xpos[site], *target)
         return step
 
     def _body_jacobian(self, site: int, R: np.ndarray) -> np.ndarray:
@@ -490,6 +490,8 @@ def _newton_batch(
 def displacement(twist: np.ndarray, t: Any) -> np.ndarray:
     """``D = [exp(t [w]x), t v]`` (docs/paper000.md §1.4): the site's target displacement after
     ``t`` s of the twist ``(v, w)``; ``(N, 4, 4)`` of ``twist (N, 6)`` and ``t (N,)``."""
+    if twist.ndim == 1:
+        return pose(exp_so3(t * twist[3:]), t * twist[:3])
     t = np.asarray(t, dtype=float)
     D = np.zeros((*twist.shape[:-1], 4, 4))
     D[..., 3, 3] = 1.0
@@ -503,13 +505,19 @@ def body_error(T: np.ndarray, goal: np.ndarray) -> np.ndarray:
     ``(R*, p*)``: (6,) of 4x4 poses (the rotation by MuJoCo's quaternion difference), (N, 6)
     of (N, 4, 4) (by :func:`~controllers.geometry.log_so3` of a batch)."""
     if T.ndim == 2:
-        error = np.empty(6)
-        mujoco.mju_subQuat(error[3:], _quat(goal[:3, :3]), _quat(T[:3, :3]))
-        error[:3] = T[:3, :3].T @ (goal[:3, 3] - T[:3, 3])
-        return error
+        return _error_to(T[:3, :3], T[:3, 3], goal[:3, 3], _quat(goal[:3, :3]))
     R_T = np.swapaxes(T[..., :3, :3], -1, -2)
     translation = (R_T @ (goal[..., :3, 3] - T[..., :3, 3])[..., None])[..., 0]
     return np.concatenate([translation, log_so3(R_T @ goal[..., :3, :3])], axis=-1)
+
+
+def _error_to(R: np.ndarray, p: np.ndarray, position: np.ndarray, quat: np.ndarray) -> np.ndarray:
+    """:func:`body_error` of one pose ``(R, p)`` to the goal at ``position`` whose rotation
+    has the unit quaternion ``quat`` (:func:`_quat`, once per goal in a solve)."""
+    error = np.empty(6)
+    mujoco.mju_subQuat(error[3:], quat, _quat(R))
+    error[:3] = R.T @ (position - p)
+    return error
 
 
 def limited_step(
@@ -519,16 +527,31 @@ def limited_step(
     share of the speed budget is ``peak``: slowed uniformly where ``peak > 1`` (the path search
     did not settle), then stopped on the line at the first position limit. ``(n,)`` or a batch
     ``(N, n)`` (then ``peak (N,)``)."""
-    slowed = np.maximum(peak, 1.0)
-    step, scale = step / slowed[..., None], 1.0 / slowed
     lo, hi = joint_limits[:, 0] - q0, joint_limits[:, 1] - q0
-    hit = ((step < lo) | (step > hi)).any(axis=-1)
-    if hit.any():
-        safe = np.where(step == 0.0, 1.0, step)
-        bound = np.where(step < 0.0, lo / safe, np.where(step > 0.0, hi / safe, np.inf))
-        cut = np.where(hit, np.maximum(bound.min(axis=-1), 0.0), 1.0)
-        step, scale = step * cut[..., None], scale * cut
-    return step, scale, hit
+    if step.ndim == 1:  # one arm: the same steps on its scalars (the single servo's hot path)
+        scale = 1.0
+        if peak > 1.0:
+            step, scale = step / peak, 1.0 / peak
+        hit = bool((step < lo).any() or (step > hi).any())
+        if hit:
+            cut = max(float(_reach(step, lo, hi)), 0.0)
+            step, scale = step * cut, scale * cut
+        return step, scale, hit
+    slowed = np.maximum(peak, 1.0)
+    step, scales = step / slowed[:, None], 1.0 / slowed
+    hits = ((step < lo) | (step > hi)).any(axis=-1)
+    if hits.any():
+        cuts = np.where(hits, np.maximum(_reach(step, lo, hi), 0.0), 1.0)
+        step, scales = step * cuts[:, None], scales * cuts
+    return step, scales, hits
+
+
+def _reach(step: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The fraction of ``step`` (last axis: the joints) that reaches the first position limit
+    (``lo``, ``hi``: the limits' offsets from the start)."""
+    safe = np.where(step == 0.0, 1.0, step)
+    bound = np.where(step < 0.0, lo / safe, np.where(step > 0.0, hi / safe, np.inf))
+    return bound.min(axis=-1)
 
 
 def tracking_error(commanded: np.ndarray, achieved: np.ndarray) -> np.ndarray:

@@ -202,8 +202,9 @@ def projected_corners(
     (B, N, 2) of (B, 4, 4)), and whether the board counts as detected (every corner in front
     of the camera and in the image; a bool, or (B,))."""
     grid = _corner_grid(board)
-    points = transform_points(T_c_o, np.broadcast_to(grid, (*T_c_o.shape[:-2], *grid.shape)))
-    pixels, _, in_front = camera.project(points)
+    if T_c_o.ndim > 2:
+        grid = np.broadcast_to(grid, (*T_c_o.shape[:-2], *grid.shape))
+    pixels, _, in_front = camera.project(transform_points(T_c_o, grid))
     return pixels, (in_front & camera.in_image(pixels)).all(axis=-1)
 
 
