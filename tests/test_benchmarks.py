@@ -230,7 +230,8 @@ def test_speed_reports_every_row_the_split_against_its_floors_and_each_target(tm
         for line in targets.splitlines()
         if "| >=" in line or "| <=" in line
     ]
-    assert len(cells) == 11 + sum(ppo for _, _, ppo in speed.ROWS)  # + batched / sync each
+    vectored = sum(ppo or speed.batchable(i, kw) for i, kw, ppo in speed.ROWS)
+    assert len(cells) == 11 + vectored  # + batched / sync of each vector row
     for verdict, why in cells:
         assert (verdict, why) == ("met", "") or (verdict.startswith("short by ") and why)
     assert "its floor (ms)" in out
