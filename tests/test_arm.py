@@ -176,7 +176,7 @@ def test_the_batched_servo_is_the_servo_of_each_arm(name):
         limits[0, 1] - 0.002,
         limits[0, 0] + 0.002,
     )
-    q1, report = servo_batch(
+    q1, report, _ = servo_batch(
         lambda q, rows: chain.site(q, tip), q0, twist, 0.15, arm.speed_limits, limits
     )
     arm.joint_limits[:] = limits

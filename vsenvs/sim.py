@@ -60,6 +60,7 @@ __all__ = [
     "has_display",
     "load_spec",
     "new_spec",
+    "pose_of",
 ]
 
 _REPO_ASSETS = Path(__file__).resolve().parent.parent / "assets"
@@ -204,7 +205,7 @@ def add_camera_body(
     if parent_site is None:
         raise ValueError(f"the model has no site named {site!r}")
     parent = parent_site.parent
-    T_parent_cv = _pose_of(parent_site.pos, parent_site.quat) @ np.asarray(T_site_cv, float)
+    T_parent_cv = pose_of(parent_site.pos, parent_site.quat) @ np.asarray(T_site_cv, float)
     pos, quat = _pos_quat(T_parent_cv)
     body = parent.add_body(name=name, pos=pos, quat=quat)
     body.add_site(name=name, size=[0.005] * 3, rgba=[0, 1, 0, 1], group=3)
@@ -387,7 +388,7 @@ class Simulation:
     def body_offset(self, body: str) -> np.ndarray:
         """``T^parent_body`` of body ``body`` in the model."""
         i = self.name_id(mujoco.mjtObj.mjOBJ_BODY, body)
-        return _pose_of(self.model.body_pos[i], self.model.body_quat[i])
+        return pose_of(self.model.body_pos[i], self.model.body_quat[i])
 
     # -- rendering -------------------------------------------------------------------------
     @part("rendering")
@@ -478,8 +479,9 @@ def _pose_from(xmat: np.ndarray, xpos: np.ndarray) -> np.ndarray:
     return pose(xmat.reshape(3, 3), xpos)
 
 
-def _pose_of(pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
-    """4x4 pose from a MuJoCo position and (w, x, y, z) quaternion."""
+def pose_of(pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
+    """4x4 pose from a MuJoCo position and (w, x, y, z) quaternion (a body's or a site's in
+    its parent)."""
     xmat = np.zeros(9)
     q = np.asarray(quat, dtype=float)
     mujoco.mju_quat2Mat(xmat, q / np.linalg.norm(q))

@@ -90,6 +90,7 @@ __all__ = [
     "ServoEnv",
     "checked_actions",
     "merge_info",
+    "with_context",
     "project",
 ]
 
@@ -531,9 +532,7 @@ class ServoEnv(gym.Env):
         """The task's observation with the normalised context appended (``context_visible``)."""
         if not self.context_visible:
             return observation
-        if isinstance(observation, dict):
-            return {**observation, "context": self.context_observation}
-        return np.concatenate([observation, self.context_observation])
+        return with_context(observation, self.context_observation)
 
     _REQUIRED_INFO = ("is_success", "error_true", "error_measured", "saturated")
 
@@ -551,6 +550,14 @@ class ServoEnv(gym.Env):
         if self.render_mode == "human":
             self.sim.show()
         return observation, info, reading
+
+
+def with_context(observation: Any, context: np.ndarray) -> Any:
+    """``observation`` with the normalised ``context`` appended: a Dict's ``"context"`` entry,
+    or after a Box's entries (the last axis: one observation, or a batch of them)."""
+    if isinstance(observation, dict):
+        return {**observation, "context": context}
+    return np.concatenate([observation, context], axis=-1)
 
 
 def checked_actions(action: Any, shape: tuple[int, ...] | None) -> tuple[np.ndarray, np.ndarray]:

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from controllers.geometry import inverse, pbvs_error
+from vsenvs.envs.base import with_context
 from vsenvs.envs.batched import BatchedServoEnv
 from vsenvs.envs.board import CAMERA, BoardArmEnv
 from vsenvs.envs.ibvs2d_arm import IBVS2DArmEnv, corner_features, pixel_error
@@ -56,7 +57,7 @@ class BoardArmVectorEnv(BatchedServoEnv):
         env, N = self.copies[0], self.num_envs
         site = env.plant.site  # type: ignore[attr-defined]
         self.arm = ArmBatch(env.arm, N, site)
-        self.camera_in_link = np.tile(np.eye(4), (N, 1, 1))  # each copy's hand-eye mounting
+        self.camera_in_site = np.tile(np.eye(4), (N, 1, 1))  # each copy's camera (mounting)
         self.T_world_board = np.tile(np.eye(4), (N, 1, 1))
         self.noise_px = np.zeros(N)
         self.perceived = [env.board_camera.perceived] * N
@@ -83,8 +84,8 @@ class BoardArmVectorEnv(BatchedServoEnv):
     def _load(self, i: int) -> None:
         env = self.copies[i]
         self.arm.load(i, env.arm)
-        link = self.arm.chain.links(self.arm.q[i : i + 1])[0, -1]  # the last link, the chain's
-        self.camera_in_link[i] = inverse(link) @ env.sim.camera_pose(CAMERA)
+        servoed = env.sim.site_pose(self.arm.site_name)  # where the camera is on it, in MuJoCo
+        self.camera_in_site[i] = inverse(servoed) @ env.sim.camera_pose(CAMERA)
         self.T_world_board[i] = env.T_world_board
         self.noise_px[i] = env.board_camera.noise_px
         self.perceived[i] = env.board_camera.perceived
@@ -96,12 +97,12 @@ class BoardArmVectorEnv(BatchedServoEnv):
         env = self.copies[0]
         servo = servo_info(self.arm.servo(actions * env.action_scale, env.control_period))
         moved = self._move_board()
-        T_world_camera = self.arm.site(self.camera_in_link)[0]
+        T_world_camera = self.arm.site_pose @ self.camera_in_site
         T_c_o = inverse(T_world_camera) @ self.T_world_board  # each board in its camera, true
         held, seen = self.channel.read(*self._perceive(T_c_o))
         observation, reward, terminated, task = self._task(held, T_c_o, servo)
         if env.context_visible:
-            observation = self._with_context(observation)
+            observation = with_context(observation, self.context_observation.copy())
         info = {
             "action_clipped": clipped,
             "context": {name: value.copy() for name, value in self.context.items()},
@@ -136,11 +137,6 @@ class BoardArmVectorEnv(BatchedServoEnv):
             if found is not None:
                 values[i], seen[i] = self._measurement(i, pixels[i], found), True
         return values, seen
-
-    def _with_context(self, observation: Any) -> Any:
-        if isinstance(observation, dict):
-            return {**observation, "context": self.context_observation.copy()}
-        return np.concatenate([observation, self.context_observation], axis=1)
 
 
 class PBVSVectorEnv(BoardArmVectorEnv):

@@ -24,6 +24,7 @@ import numpy as np
 
 from controllers.geometry import exp_se3, inverse
 from vsenvs.camera import transform_points
+from vsenvs.envs.base import with_context
 from vsenvs.envs.batched import BatchedServoEnv
 from vsenvs.envs.ibvs3d import IBVS3DEnv, point_errors
 from vsenvs.envs.ibvs3d_tracking import IBVS3DTrackingEnv
@@ -107,7 +108,7 @@ class IBVS3DVectorEnv(BatchedServoEnv):
             "velocity_limits": self.limits.astype(np.float32),
         }
         if env.context_visible:
-            observation["context"] = self.context_observation.copy()
+            observation = with_context(observation, self.context_observation.copy())
         info = {
             "action_clipped": clipped,
             "context": {name: value.copy() for name, value in self.context.items()},
@@ -139,7 +140,7 @@ class IBVS3DVectorEnv(BatchedServoEnv):
         # as ArmCameraDevice.move: this v makes the servo's end point exp(T nu^)
         v = exp_se3(period * twist)[:, :3, 3] / period
         report = self.arm.servo(np.concatenate([v, twist[:, 3:]], axis=1), period)
-        self.T_world_camera, J = self.arm.site(self.arm.tips)
+        self.T_world_camera, J = self.arm.site_pose, self.arm.site_jacobian  # at the camera
         v_max, w_max = VELOCITY_LIMIT_RULES[plant.rule](J, plant.qdot_max, plant.nominal)
         self.limits = np.stack(
             [np.minimum(v_max, plant.nominal[0]), np.minimum(w_max, plant.nominal[1])], axis=1

@@ -347,6 +347,10 @@ class ArmBatch:
         self.speed_limits, self.joint_limits = arm.speed_limits, arm.joint_limits
         self.q = np.zeros((num, arm.n_joints))
         self.qdot = np.zeros((num, arm.n_joints))
+        #: ``T^world_site (N, 4, 4)`` and the body Jacobians ``(N, 6, n)`` of the servoed sites
+        #: at the joints the last :meth:`servo` reached.
+        self.site_pose = np.tile(np.eye(4), (num, 1, 1))
+        self.site_jacobian = np.zeros((num, 6, arm.n_joints))
 
     def load(self, i: int, arm: SerialArm) -> None:
         """Continue copy ``i`` from ``arm`` (just reset, at rest, its mounting in its model)."""
@@ -356,7 +360,7 @@ class ArmBatch:
     def servo(self, twist: np.ndarray, duration: float) -> ServoReport:
         """:meth:`SerialArm.servo` of every copy: the site twists ``twist (N, 6)``."""
         q0 = self.q
-        self.q, report = servo_batch(
+        self.q, report, (self.site_pose, self.site_jacobian) = servo_batch(
             lambda q, rows: self.chain.site(q, self.tips[rows]),
             q0,
             twist,
@@ -366,11 +370,6 @@ class ArmBatch:
         )
         self.qdot = (self.q - q0) / duration
         return report
-
-    def site(self, T_link_site: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(T^world_site (N, 4, 4), body Jacobian (N, 6, n))`` of the sites at
-        ``T_link_site`` ((4, 4) or one per copy) in the last link, at the copies' joints."""
-        return self.chain.site(self.q, T_link_site)
 
 
 class SiteServo:
@@ -429,12 +428,13 @@ def servo_batch(
     duration: float,
     speed_limits: np.ndarray,
     joint_limits: np.ndarray,
-) -> tuple[np.ndarray, ServoReport]:
+) -> tuple[np.ndarray, ServoReport, tuple[np.ndarray, np.ndarray]]:
     """:meth:`SerialArm.servo` of N arms: the body twists ``twist (N, 6)`` (m/s, rad/s) of their
     sites held for ``duration`` s from the joints ``q0 (N, n)`` (rad), under the joint
     ``speed_limits (n,)`` (rad/s) and ``joint_limits (n, 2)`` (rad), the sites evaluated by
-    ``kinematics`` (:data:`Kinematics`); returns the joints at the end of the period and the
-    batch's :class:`ServoReport`. The caller checks the twists (finite) and ``duration > 0``."""
+    ``kinematics`` (:data:`Kinematics`); returns the joints at the end of the period, the
+    batch's :class:`ServoReport` and ``kinematics`` there (the sites' poses and Jacobians).
+    The caller checks the twists (finite) and ``duration > 0``."""
     N = len(q0)
     rows = np.arange(N)
     T0, J0 = kinematics(q0, rows)
@@ -444,7 +444,7 @@ def servo_batch(
     step = _newton_batch(kinematics, rows, T0 @ commanded, q0, duration, J0, duration * twist)
     peak = (np.abs(step) / budget).max(axis=1)
     searching = peak > 1.0  # the farthest point D(s) of the path at the speed limits: peak(s) = 1
-    for _ in range(_PATH_SEARCHES if searching.any() else 0):
+    for _ in range(_PATH_SEARCHES):
         s = np.flatnonzero(searching)
         if not s.size:
             break
@@ -456,11 +456,12 @@ def servo_batch(
         searching[s] = np.abs(peak[s] - 1.0) >= _NEWTON_TOLERANCE
     step, scale, hit = limited_step(step, q0, peak, joint_limits)
     q1 = q0 + step
-    achieved = inverse(T0) @ kinematics(q1, rows)[0]
+    at_q1 = kinematics(q1, rows)
+    achieved = inverse(T0) @ at_q1[0]
     report = ServoReport(
         commanded, achieved, tracking_error(commanded, achieved), fraction * scale, hit
     )
-    return q1, report
+    return q1, report, at_q1
 
 
 def _newton_batch(

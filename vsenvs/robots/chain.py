@@ -24,7 +24,7 @@ import mujoco
 import numpy as np
 
 from controllers.geometry import pose
-from vsenvs.sim import Simulation
+from vsenvs.sim import Simulation, pose_of
 
 __all__ = ["KinematicChain"]
 
@@ -36,10 +36,12 @@ class KinematicChain:
     Attributes:
         base: ``T^world_parent`` (4, 4) of the first joint's body's parent (fixed).
         offsets: ``O_i`` (n, 4, 4): each joint's body in its parent's frame, at ``q_i = 0``.
+        link: the last joint's body (the model's index), which carries the sites.
     """
 
     base: np.ndarray
     offsets: np.ndarray
+    link: int
 
     @classmethod
     def of(cls, sim: Simulation, joints: Sequence[str]) -> KinematicChain:
@@ -67,7 +69,7 @@ class KinematicChain:
             raise ValueError("the chain's base must be fixed in the world")
         offsets = np.stack([_offset(model, body) for body in bodies])
         base = pose(sim.data.xmat[parent].reshape(3, 3), sim.data.xpos[parent])
-        return cls(base, offsets)
+        return cls(base, offsets, bodies[-1])
 
     @property
     def n_joints(self) -> int:
@@ -110,20 +112,14 @@ class KinematicChain:
         in its body, and the fixed bodies (a camera mount) between that body and the last link."""
         model = sim.model
         i = sim.name_id(mujoco.mjtObj.mjOBJ_SITE, site)
-        T, body = _pose_in(model.site_pos[i], model.site_quat[i]), int(model.site_bodyid[i])
+        T, body = pose_of(model.site_pos[i], model.site_quat[i]), int(model.site_bodyid[i])
         while model.body_jntnum[body] == 0 and body > 0:
             T, body = _offset(model, body) @ T, int(model.body_parentid[body])
-        if not np.array_equal(_offset(model, body), self.offsets[-1]):
+        if body != self.link:
             raise ValueError(f"site {site!r} is not carried by the chain's last link")
         return T
 
 
 def _offset(model: mujoco.MjModel, body: int) -> np.ndarray:
     """``T^parent_body`` of ``body`` in the model."""
-    return _pose_in(model.body_pos[body], model.body_quat[body])
-
-
-def _pose_in(pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
-    R = np.zeros(9)
-    mujoco.mju_quat2Mat(R, quat)
-    return pose(R.reshape(3, 3), pos)
+    return pose_of(model.body_pos[body], model.body_quat[body])
